@@ -1,0 +1,23 @@
+"""`python -m bench [name ...]`: run every bench/bench_*.py (or the named ones) and print figures."""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+import sys
+
+import bench
+from bench.common import machine
+
+
+def main(argv: list[str]) -> None:
+    names = sorted(m.name for m in pkgutil.iter_modules(bench.__path__) if m.name.startswith("bench_"))
+    wanted = [n if n.startswith("bench_") else f"bench_{n}" for n in argv] or names
+    print(f"machine: {machine()}")
+    for name in wanted:
+        print(f"\n== {name} ==", flush=True)
+        importlib.import_module(f"bench.{name}").main()
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

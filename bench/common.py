@@ -1,0 +1,57 @@
+"""Shared helpers for benchmarks: machine description, timing, ratio printing."""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import subprocess
+import time
+from collections.abc import Callable
+
+import torch
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+        ).stdout.strip()
+    except OSError:
+        commit = "?"
+    return (
+        f"{cpu}, {os.cpu_count()} cores, torch {torch.__version__} "
+        f"({torch.get_num_threads()} threads), commit {commit or '?'}, "
+        f"{time.strftime('%Y-%m-%d')}"
+    )
+
+
+def timeit(fn: Callable[[], object], repeat: int = 5, warmup: int = 1) -> float:
+    """Median wall-clock seconds of `fn()` over `repeat` runs after `warmup` runs."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def row(label: str, ours: float, peer: float | None, unit: str, peer_name: str = "peer") -> str:
+    """One line: our figure, the peer's, and their ratio (ours / peer)."""
+    if peer is None:
+        return f"  {label:<44s} {ours:>14,.1f} {unit}"
+    return (
+        f"  {label:<44s} {ours:>14,.1f} {unit}   {peer_name}: {peer:>12,.1f} {unit}"
+        f"   ratio {ours / peer:6.2f}x"
+    )
