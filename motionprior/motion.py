@@ -33,9 +33,13 @@ class Motion:
         self.local_rotations = np.asarray(self.local_rotations, dtype=np.float64)
         t, j = self.local_rotations.shape[:2]
         if self.local_rotations.shape != (t, j, 3, 3):
-            raise ValueError(f"local_rotations must be (T, J, 3, 3), got {self.local_rotations.shape}")
+            raise ValueError(
+                f"local_rotations must be (T, J, 3, 3), got {self.local_rotations.shape}"
+            )
         if j != self.skeleton.num_joints:
-            raise ValueError(f"{j} joints of rotations for a {self.skeleton.num_joints}-joint skeleton")
+            raise ValueError(
+                f"{j} joints of rotations for a {self.skeleton.num_joints}-joint skeleton"
+            )
         if self.root_positions.shape != (t, 3):
             raise ValueError(f"root_positions must be ({t}, 3), got {self.root_positions.shape}")
         if self.local_translations is not None:
@@ -57,7 +61,9 @@ class Motion:
         """(T, J, 3) per-frame parent-to-joint offsets (rest offsets unless translations move)."""
         if self.local_translations is not None:
             return self.local_translations
-        return np.broadcast_to(self.skeleton.offsets, (self.num_frames, self.skeleton.num_joints, 3))
+        return np.broadcast_to(
+            self.skeleton.offsets, (self.num_frames, self.skeleton.num_joints, 3)
+        )
 
     def slice(self, start: int = 0, stop: int | None = None) -> Motion:
         s = slice(start, stop)
@@ -79,7 +85,9 @@ class Motion:
         T, J = self.local_rotations.shape[:2]
         rots = np.empty((n_new, J, 3, 3))
         for j in range(J):  # one Slerp per joint; each call is vectorised over frames
-            rots[:, j] = Slerp(t_old, Rotation.from_matrix(self.local_rotations[:, j]))(t_new).as_matrix()
+            rots[:, j] = Slerp(t_old, Rotation.from_matrix(self.local_rotations[:, j]))(
+                t_new
+            ).as_matrix()
         root = _lerp(t_old, self.root_positions, t_new)
         lt = None
         if self.local_translations is not None:

@@ -8,7 +8,14 @@ import numpy as np
 
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
 POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
-DEFAULT_ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation")
+DEFAULT_ROOT_CHANNELS = (
+    "Xposition",
+    "Yposition",
+    "Zposition",
+    "Zrotation",
+    "Yrotation",
+    "Xrotation",
+)
 DEFAULT_JOINT_CHANNELS = ("Zrotation", "Yrotation", "Xrotation")
 
 
@@ -48,7 +55,9 @@ class Skeleton:
             raise ValueError("joint names are not unique")
         if self.channels is None:
             self.channels = [DEFAULT_ROOT_CHANNELS] + [DEFAULT_JOINT_CHANNELS] * (n - 1)
-        self.end_sites = {int(k): np.asarray(v, dtype=np.float64) for k, v in self.end_sites.items()}
+        self.end_sites = {
+            int(k): np.asarray(v, dtype=np.float64) for k, v in self.end_sites.items()
+        }
 
     @property
     def num_joints(self) -> int:

@@ -10,7 +10,15 @@ from motionprior.io.errors import MotionFormatError
 from motionprior.io.units import UNITS
 from motionprior.motion import Motion
 
-__all__ = ["load_motion", "save_bvh", "read_bvh", "read_amc", "read_asf", "MotionFormatError", "UNITS"]
+__all__ = [
+    "load_motion",
+    "save_bvh",
+    "read_bvh",
+    "read_amc",
+    "read_asf",
+    "MotionFormatError",
+    "UNITS",
+]
 
 
 def load_motion(

@@ -52,7 +52,9 @@ def _floats(path: str, toks: list[str], line: int, n: int, what: str) -> np.ndar
     try:
         v = np.array([float(t) for t in toks[:n]])
     except ValueError:
-        raise MotionFormatError(path, f"non-numeric value in {what}: {' '.join(toks)}", line) from None
+        raise MotionFormatError(
+            path, f"non-numeric value in {what}: {' '.join(toks)}", line
+        ) from None
     if not np.isfinite(v).all():
         raise MotionFormatError(path, f"non-finite value in {what}", line)
     return v
@@ -101,7 +103,9 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
         elif section == "root":
             if key == "order":
                 root_order = tuple(t.lower() for t in toks[1:])
-                if sorted(root_order) != sorted(set(root_order)) or not set(root_order) <= set(_DOFS):
+                if sorted(root_order) != sorted(set(root_order)) or not set(root_order) <= set(
+                    _DOFS
+                ):
                     raise MotionFormatError(path, f"bad root order {' '.join(toks[1:])}", n)
             elif key == "axis":
                 root_axis_line = (["0", "0", "0", toks[1] if len(toks) > 1 else "XYZ"], n)
@@ -117,9 +121,13 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
                     raise MotionFormatError(path, "bone without a name", n)
                 for need in ("direction", "length"):
                     if need not in cur:
-                        raise MotionFormatError(path, f"bone {cur['name']!r} has no {need}", cur["line"])
+                        raise MotionFormatError(
+                            path, f"bone {cur['name']!r} has no {need}", cur["line"]
+                        )
                 if cur["name"] in bones or cur["name"] == "root":
-                    raise MotionFormatError(path, f"duplicate bone name {cur['name']!r}", cur["line"])
+                    raise MotionFormatError(
+                        path, f"duplicate bone name {cur['name']!r}", cur["line"]
+                    )
                 d = cur["direction"]
                 norm = np.linalg.norm(d)
                 bones[cur["name"]] = _Bone(
@@ -158,7 +166,9 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
             raise MotionFormatError(path, f"no :{need} section", len(lines))
     for name, bone in bones.items():
         if any(d.startswith("t") for d in bone.dof):
-            raise MotionFormatError(path, f"bone {name!r}: translation dofs are not supported", bone.line)
+            raise MotionFormatError(
+                path, f"bone {name!r}: translation dofs are not supported", bone.line
+            )
     for toks, n in hierarchy:
         parent = toks[0]
         if parent != "root" and parent not in bones:
@@ -180,10 +190,14 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
         stack.extend(reversed([bones[c] for c in b.children]))
     orphans = [b.name for b in bones.values() if b.name not in order]
     if orphans:
-        raise MotionFormatError(path, f"bone {orphans[0]!r} is not in the hierarchy", bones[orphans[0]].line)
+        raise MotionFormatError(
+            path, f"bone {orphans[0]!r} is not in the hierarchy", bones[orphans[0]].line
+        )
     axis_toks, axis_line = root_axis_line
     root_axis = _axis_matrix(path, [*map(str, root_orientation), axis_toks[3]], axis_line, degrees)
-    return AsfSkeleton(path, length_unit, degrees, root_order, root_axis, root_position, bones, order)
+    return AsfSkeleton(
+        path, length_unit, degrees, root_order, root_axis, root_position, bones, order
+    )
 
 
 def asf_to_skeleton(asf: AsfSkeleton, scale: float) -> Skeleton:
@@ -294,4 +308,6 @@ def find_asf(amc_path: str) -> str:
     asfs = [f for f in os.listdir(folder) if f.lower().endswith(".asf")]
     if len(asfs) == 1:
         return os.path.join(folder, asfs[0])
-    raise MotionFormatError(amc_path, f"no ASF skeleton found beside it (looked for {candidates[0]})")
+    raise MotionFormatError(
+        amc_path, f"no ASF skeleton found beside it (looked for {candidates[0]})"
+    )

@@ -41,7 +41,9 @@ class _Tokens:
     def peek(self) -> tuple[str, int]:
         if self.i >= len(self.items):
             last = self.items[-1][1] if self.items else 1
-            raise MotionFormatError(self.path, "unexpected end of HIERARCHY (truncated file?)", last)
+            raise MotionFormatError(
+                self.path, "unexpected end of HIERARCHY (truncated file?)", last
+            )
         return self.items[self.i]
 
     def next(self) -> tuple[str, int]:
@@ -105,7 +107,9 @@ def _parse_joint(tk: _Tokens, parent: int, out: dict) -> None:
             try:
                 count = int(count_tok)
             except ValueError:
-                raise MotionFormatError(tk.path, f"bad channel count {count_tok!r}", cline) from None
+                raise MotionFormatError(
+                    tk.path, f"bad channel count {count_tok!r}", cline
+                ) from None
             if not 0 <= count <= 6:
                 raise MotionFormatError(tk.path, f"channel count {count} is not 0-6", cline)
             chans = []
@@ -162,7 +166,14 @@ def read_bvh(path: str | os.PathLike, units: str | float = "auto") -> Motion:
     if motion_at is None:
         raise MotionFormatError(path, "no MOTION section", len(lines))
     tk = _Tokens(path, lines, first + 1, motion_at)
-    out: dict = {"names": [], "parents": [], "offsets": [], "channels": [], "end_sites": {}, "index": {}}
+    out: dict = {
+        "names": [],
+        "parents": [],
+        "offsets": [],
+        "channels": [],
+        "end_sites": {},
+        "index": {},
+    }
     tok, line = tk.peek()
     if tok.upper() != "ROOT":
         raise MotionFormatError(path, f"expected ROOT, found {tok!r}", line)
@@ -193,7 +204,9 @@ def read_bvh(path: str | os.PathLike, units: str | float = "auto") -> Motion:
     return _build_motion(path, out, data, fps, units)
 
 
-def _parse_values(path: str, lines: list[str], start: int, n_frames: int, n_chan: int) -> np.ndarray:
+def _parse_values(
+    path: str, lines: list[str], start: int, n_frames: int, n_chan: int
+) -> np.ndarray:
     """(n_frames, n_chan) motion values; every inconsistency is reported with its line."""
     rows = [(i + 1, ln) for i, ln in enumerate(lines[start:], start=start) if ln.strip()]
     if len(rows) != n_frames:
@@ -207,7 +220,9 @@ def _parse_values(path: str, lines: list[str], start: int, n_frames: int, n_chan
     for (lineno, _), tok in zip(rows, tokens):
         if len(tok) != n_chan:
             raise MotionFormatError(
-                path, f"{len(tok)} values on a motion line, the hierarchy has {n_chan} channels", lineno
+                path,
+                f"{len(tok)} values on a motion line, the hierarchy has {n_chan} channels",
+                lineno,
             )
     try:
         data = np.array(tokens, dtype=np.float64)
@@ -251,7 +266,9 @@ def _build_motion(path: str, h: dict, data: np.ndarray, fps: float, units: str |
         js = [j for j, _ in items]
         angles = data[:, [c for _, cols in items for c in cols]].reshape(T, len(js), len(order))
         if T:
-            mats = Rotation.from_euler(order, angles.reshape(-1, len(order)), degrees=True).as_matrix()
+            mats = Rotation.from_euler(
+                order, angles.reshape(-1, len(order)), degrees=True
+            ).as_matrix()
             rot[:, js] = mats.reshape(T, len(js), 3, 3)
 
     # Non-root translation channels that never move are folded into the offsets.
@@ -329,7 +346,11 @@ def save_bvh(motion: Motion, path: str | os.PathLike, units: str | float = "cm")
         for c in children[j]:
             write(c, depth + 1)
         if j in skel.end_sites:
-            out += [f"{ind}\tEnd Site", f"{ind}\t{{", f"{ind}\t\tOFFSET {fmt(skel.end_sites[j] / s)}"]
+            out += [
+                f"{ind}\tEnd Site",
+                f"{ind}\t{{",
+                f"{ind}\t\tOFFSET {fmt(skel.end_sites[j] / s)}",
+            ]
             out.append(f"{ind}\t}}")
         out.append(f"{ind}}}")
 
@@ -352,7 +373,9 @@ def save_bvh(motion: Motion, path: str | os.PathLike, units: str | float = "cm")
                 pos = trans[:, j] / s
                 cols += [pos[:, _AXIS[c[0]], None] for c in layouts[j] if c.endswith("position")]
             if T:
-                eul = Rotation.from_matrix(motion.local_rotations[:, j]).as_euler(orders[j], degrees=True)
+                eul = Rotation.from_matrix(motion.local_rotations[:, j]).as_euler(
+                    orders[j], degrees=True
+                )
             else:
                 eul = np.zeros((0, 3))
             cols.append(eul)

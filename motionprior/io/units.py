@@ -22,7 +22,9 @@ def unit_scale(units: str | float) -> float:
     try:
         return UNITS[units]
     except KeyError:
-        raise ValueError(f"unknown units {units!r}; use one of {sorted(UNITS)} or a float") from None
+        raise ValueError(
+            f"unknown units {units!r}; use one of {sorted(UNITS)} or a float"
+        ) from None
 
 
 def guess_units(longest_chain: float) -> str:

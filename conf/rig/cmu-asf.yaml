@@ -1,0 +1,38 @@
+# CMU Acclaim ASF/AMC (31 bones with the root). Joints sit at the start of their bone.
+name: cmu-asf
+units: asf            # the ASF's own `length` unit (CMU: 1/0.45 inch)
+up: y
+rest: bind
+detect: [root, lhipjoint, lfemur, ltibia, lowerback, thorax, lclavicle, lhumerus]
+joints:
+  pelvis: root
+  l_hip: lfemur
+  l_knee: ltibia
+  l_ankle: lfoot
+  l_toe: ltoes
+  r_hip: rfemur
+  r_knee: rtibia
+  r_ankle: rfoot
+  r_toe: rtoes
+  spine: lowerback
+  spine1: upperback
+  spine2: thorax
+  neck: lowerneck
+  head: head
+  l_collar: lclavicle
+  l_shoulder: lhumerus
+  l_elbow: lradius
+  l_wrist: lwrist
+  r_collar: rclavicle
+  r_shoulder: rhumerus
+  r_elbow: rradius
+  r_wrist: rwrist
+ends:
+  head: head:end
+  l_wrist: lfingers:end
+  r_wrist: rfingers:end
+  l_toe: ltoes:end
+  r_toe: rtoes:end
+# limb twist so elbows flex about -/+Y and knees about +X (from the data:
+#   motionprior-data calibrate-rig cmu-asf,cmu-bvh-31,cmu-bvh-31-2008,cmu-bvh-31-max)
+twist: {l_shoulder: 29.3, r_shoulder: -28.92, l_hip: 0.05, r_hip: -0.08}

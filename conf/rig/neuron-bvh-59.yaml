@@ -1,0 +1,38 @@
+# Perception Neuron / Axis Neuron 59-joint skeleton, cm, bind pose is a T-pose. No toe joint.
+name: neuron-bvh-59
+units: cm
+up: y
+rest: bind
+detect: [Hips, Spine3, LeftHandThumb1, LeftInHandIndex]
+joints:
+  pelvis: Hips
+  l_hip: LeftUpLeg
+  l_knee: LeftLeg
+  l_ankle: LeftFoot
+  l_toe: {at: "LeftFoot:end"}          # static toe at the foot's end site
+  r_hip: RightUpLeg
+  r_knee: RightLeg
+  r_ankle: RightFoot
+  r_toe: {at: "RightFoot:end"}
+  spine: Spine
+  spine1: Spine2
+  spine2: Spine3
+  neck: Neck
+  head: Head
+  l_collar: LeftShoulder
+  l_shoulder: LeftArm
+  l_elbow: LeftForeArm
+  l_wrist: LeftHand
+  r_collar: RightShoulder
+  r_shoulder: RightArm
+  r_elbow: RightForeArm
+  r_wrist: RightHand
+ends:
+  head: Head:end
+  l_wrist: LeftHandMiddle1
+  r_wrist: RightHandMiddle1
+  l_toe: {extend: 0.35}                # toe tip 35% of the ankle-toe length further on
+  r_toe: {extend: 0.35}
+# limb twist so elbows flex about -/+Y and knees about +X (from the data:
+#   motionprior-data calibrate-rig neuron-bvh-59,neuron-bvh-60-ref)
+twist: {l_shoulder: 17.85, r_shoulder: 3.35, l_hip: 2.8, r_hip: 6.02}

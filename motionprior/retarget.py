@@ -1,0 +1,235 @@
+"""Retargeting any rig onto the canonical body, with rest-pose normalisation.
+
+For a rig we first build its *T-pose*: start from its rest pose (the bind pose, or a pose
+taken from its own data) and, top-down, swing each bone that the canonical body follows onto
+the canonical T-pose direction (the pelvis and chest by two directions, up and left, which
+also fixes the facing). With G_T the global rotation of a native joint in that T-pose and
+G(t) its global rotation at frame t, the canonical joint takes
+
+    R_can(t) = W G(t) G_T^T W^T          (W: the rig's world axes -> Y up)
+
+so R_can is the identity exactly when the segment is as in the T-pose: the same physical
+posture gives the same canonical rotations whatever the rig's rest pose or joint frames.
+Canonical offsets are the T-pose bone vectors, so bone lengths stay the subject's own.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from scipy.spatial.transform import Rotation
+
+from motionprior import canonical
+from motionprior.kinematics import ForwardKinematics
+from motionprior.motion import Motion
+from motionprior.rigs import Rig, detect_rig, rest_rotations
+from motionprior.rotations import frame_alignment, minimal_rotation, rotation_angle
+from motionprior.skeleton import Skeleton
+
+_UP_TO_Y = {"y": np.eye(3), "z": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])}
+_MIN_BONE = 0.01  # metres: shorter bones cannot give a direction (cgspeed's zero-length thorax)
+
+
+@dataclass
+class TPose:
+    """A rig's T-pose: the native global rotations the canonical joints are measured from."""
+
+    rig: Rig
+    native_index: dict[str, int]  # canonical joint -> native joint it follows (mapped joints only)
+    native_global: np.ndarray  # (22, 3, 3) G_T per canonical joint (identity where static)
+    world: np.ndarray  # (3, 3) W
+    skeleton: Skeleton  # the canonical skeleton with this subject's bone lengths
+
+
+def _fk_single(skeleton: Skeleton, local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    pos, rot = ForwardKinematics(skeleton)(
+        torch.zeros(3, dtype=torch.float64), torch.as_tensor(local)
+    )
+    return pos.numpy(), rot.numpy()
+
+
+def _point(skeleton: Skeleton, spec: str, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """Position of "Joint" or "Joint:end" in a posed skeleton."""
+    name, _, end = spec.partition(":")
+    j = skeleton.index(name)
+    if not end:
+        return pos[j]
+    if j not in skeleton.end_sites:
+        raise KeyError(f"joint {name!r} has no end site")
+    return pos[j] + rot[j] @ skeleton.end_sites[j]
+
+
+def build_tpose(rig: Rig, skeleton: Skeleton) -> TPose:
+    """Normalise the rig's rest pose to the canonical T-pose (see module docstring)."""
+    world = _UP_TO_Y[rig.up]
+    local = rest_rotations(rig, skeleton)
+    tol = np.deg2rad(rig.tolerance_deg)
+    parents = skeleton.parents
+    idx = {c: skeleton.index(rig.native(c)) for c in canonical.JOINTS if rig.native(c) is not None}
+
+    def canonical_point(c: str, pos: np.ndarray, rot: np.ndarray) -> np.ndarray | None:
+        spec = rig.joints[c]
+        if isinstance(spec, str):
+            return pos[idx[c]]
+        if "at" in spec:
+            return _point(skeleton, spec["at"], pos, rot)
+        return None  # "between": no position of its own to aim at
+
+    def aim_point(c: str, pos: np.ndarray, rot: np.ndarray) -> np.ndarray | None:
+        """Where joint c's bone points: its first usable descendant on the primary chain."""
+        origin = pos[idx[c]]
+        child = canonical.PRIMARY_CHILD[c]
+        while child is not None:
+            q = canonical_point(child, pos, rot)
+            if q is not None and np.linalg.norm(q - origin) > _MIN_BONE:
+                return q
+            child = canonical.PRIMARY_CHILD[child]
+        end = rig.ends.get(c)
+        if isinstance(end, str):
+            q = _point(skeleton, end, pos, rot)
+            if np.linalg.norm(q - origin) > _MIN_BONE:
+                return q
+        return None
+
+    for c in canonical.JOINTS:
+        if c not in idx:
+            continue
+        n = idx[c]
+        pos, rot = _fk_single(skeleton, local)
+        target = aim_point(c, pos, rot)
+        if target is None:
+            continue  # nothing to aim with (a tip joint without end site): keep its rest frame
+        bone = world @ (target - pos[n])
+        want = canonical.T_DIRECTIONS[canonical.INDEX[c]]
+        if c in canonical.SECONDARY:
+            a, b = canonical.SECONDARY[c]
+            pa, pb = canonical_point(a, pos, rot), canonical_point(b, pos, rot)
+            swing = frame_alignment(bone, world @ (pa - pb), want, np.array([1.0, 0, 0]))
+        elif c in canonical.YAW_ONLY:
+            # feet keep the rig's own flat-foot pitch; only their heading is set to forward
+            unit = bone / np.linalg.norm(bone)
+            swing = minimal_rotation(unit, np.array([0.0, unit[1], np.hypot(unit[0], unit[2])]))
+        else:
+            swing = minimal_rotation(bone, want)
+        if rotation_angle(swing) <= tol:
+            continue
+        swing = world.T @ swing @ world  # back into the rig's world axes
+        g_new = swing @ rot[n]
+        p = parents[n]
+        local[n] = g_new if p < 0 else rot[p].T @ g_new
+
+    pos, rot = _fk_single(skeleton, local)
+    for c, degrees in rig.twist.items():
+        # Anatomical twist of a limb chain about its own (straight) bone axis: positions do
+        # not move, only the frames in which the elbow or knee hinge is measured.
+        q = (
+            world.T
+            @ Rotation.from_rotvec(
+                np.deg2rad(degrees) * canonical.T_DIRECTIONS[canonical.INDEX[c]]
+            ).as_matrix()
+            @ world
+        )
+        n = idx[c]
+        p = parents[n]
+        local[n] = (rot[p].T if p >= 0 else np.eye(3)) @ q @ rot[n]
+    pos, rot = _fk_single(skeleton, local)
+    native_global = np.broadcast_to(np.eye(3), (len(canonical.JOINTS), 3, 3)).copy()
+    points = {}
+    for c in canonical.JOINTS:
+        if c in idx:
+            native_global[canonical.INDEX[c]] = rot[idx[c]]
+        q = canonical_point(c, pos, rot)
+        if q is not None:
+            points[c] = world @ q
+    for c in canonical.JOINTS:  # static joints placed between two others
+        spec = rig.joints[c]
+        if isinstance(spec, dict) and "between" in spec:
+            a, b = spec["between"]
+            points[c] = 0.5 * (points[a] + points[b])
+    offsets = np.zeros((len(canonical.JOINTS), 3))
+    for i, c in enumerate(canonical.JOINTS):
+        p = canonical.PARENTS[i]
+        if p >= 0:
+            offsets[i] = points[c] - points[canonical.JOINTS[p]]
+    ends = {}
+    for c in canonical.END_JOINTS:
+        spec = rig.ends.get(c)
+        i = canonical.INDEX[c]
+        if isinstance(spec, str):
+            ends[i] = world @ _point(skeleton, spec, pos, rot) - points[c]
+        elif isinstance(spec, dict) and "extend" in spec:
+            ends[i] = spec["extend"] * offsets[i]
+    skel = Skeleton(
+        list(canonical.JOINTS), list(canonical.PARENTS), offsets, None, ends, "canonical"
+    )
+    return TPose(rig, idx, native_global, world, skel)
+
+
+def to_canonical(motion: Motion, rig: Rig | None = None, tpose: TPose | None = None) -> Motion:
+    """Retarget `motion` onto the canonical body. The rig is detected from joint names if omitted."""
+    if tpose is None:
+        tpose = build_tpose(rig or detect_rig(motion.skeleton), motion.skeleton)
+    fk = ForwardKinematics(motion.skeleton)
+    lt = None if motion.local_translations is None else torch.as_tensor(motion.local_translations)
+    pos, rot = fk(
+        torch.as_tensor(motion.root_positions), torch.as_tensor(motion.local_rotations), lt
+    )
+    pos, rot = pos.numpy(), rot.numpy()
+    w = tpose.world
+    T, C = motion.num_frames, len(canonical.JOINTS)
+    glob = np.empty((T, C, 3, 3))
+    for i, c in enumerate(canonical.JOINTS):
+        if c in tpose.native_index:
+            glob[:, i] = w @ rot[:, tpose.native_index[c]] @ tpose.native_global[i].T @ w.T
+        else:
+            glob[:, i] = glob[:, canonical.PARENTS[i]]
+    parents = np.array(canonical.PARENTS)
+    local = glob.copy()
+    local[:, 1:] = np.swapaxes(glob[:, parents[1:]], -1, -2) @ glob[:, 1:]
+    root = pos[:, tpose.native_index["pelvis"]] @ w.T
+    return Motion(motion.name, motion.fps, tpose.skeleton, root, local)
+
+
+def hinge_axes(motions: list[Motion], min_angle_deg: float = 20.0) -> dict[str, np.ndarray]:
+    """Mean flexion axis of each canonical hinge (elbows, knees) over canonical motions.
+
+    The axis is the principal direction of the hinge's rotation vectors over frames flexed by
+    more than `min_angle_deg`, signed to agree with their mean. Returns hinge -> (3,) unit axis.
+    """
+    out = {}
+    for hinge, _ in canonical.HINGES.values():
+        rv = np.concatenate(
+            [
+                Rotation.from_matrix(m.local_rotations[:, canonical.INDEX[hinge]]).as_rotvec()
+                for m in motions
+            ]
+        )
+        rv = rv[np.linalg.norm(rv, axis=1) > np.deg2rad(min_angle_deg)]
+        if len(rv) < 10:
+            continue
+        axis = np.linalg.svd(rv, full_matrices=False)[2][0]
+        out[hinge] = axis * np.sign(axis @ rv.mean(axis=0))
+    return out
+
+
+def calibrate_twist(clips: list[tuple[Rig, Motion]]) -> dict[str, float]:
+    """Twist angles (degrees) per limb that put each hinge's flexion axis on the canonical one.
+
+    `clips` are native motions with their rigs (one rig, or a family of rigs of one skeleton
+    that should share the values); the result is what `rig.twist` should hold.
+    """
+    from dataclasses import replace
+
+    canon = [to_canonical(m, replace(rig, twist={})) for rig, m in clips]
+    axes = hinge_axes(canon)
+    twist = {}
+    for limb, (hinge, want) in canonical.HINGES.items():
+        if hinge not in axes:
+            continue
+        d = canonical.T_DIRECTIONS[canonical.INDEX[limb]]
+        a = axes[hinge] - (axes[hinge] @ d) * d  # the part of the axis a twist about d can move
+        h = np.asarray(want)
+        twist[limb] = round(float(np.degrees(np.arctan2(d @ np.cross(a, h), a @ h))), 2)
+    return twist
