@@ -54,7 +54,8 @@ class ForwardKinematics(nn.Module):
         local_rotations = torch.as_tensor(local_rotations, device=root_positions.device)
         if local_rotations.shape[-3:] != (self.num_joints, 3, 3):
             raise ValueError(
-                f"local_rotations must be (..., {self.num_joints}, 3, 3), got {tuple(local_rotations.shape)}"
+                f"local_rotations must be (..., {self.num_joints}, 3, 3), "
+                f"got {tuple(local_rotations.shape)}"
             )
         dtype = local_rotations.dtype
         if local_translations is None:
@@ -66,7 +67,7 @@ class ForwardKinematics(nn.Module):
         g = local_rotations[..., lv0, :, :]  # (..., n0, 3, 3); the root level is the root only
         p = root_positions.unsqueeze(-2).expand(*g.shape[:-2], 3)
         rots, poss = [g], [p]
-        for lv, ps in zip(self._levels[1:], self._parent_slots):
+        for lv, ps in zip(self._levels[1:], self._parent_slots, strict=True):
             g_parent = g[..., ps, :, :]
             p_parent = p[..., ps, :]
             off = offsets[..., lv, :]

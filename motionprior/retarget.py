@@ -168,7 +168,7 @@ def build_tpose(rig: Rig, skeleton: Skeleton) -> TPose:
 
 
 def to_canonical(motion: Motion, rig: Rig | None = None, tpose: TPose | None = None) -> Motion:
-    """Retarget `motion` onto the canonical body. The rig is detected from joint names if omitted."""
+    """Retarget `motion` onto the canonical body (rig detected from joint names if omitted)."""
     if tpose is None:
         tpose = build_tpose(rig or detect_rig(motion.skeleton), motion.skeleton)
     fk = ForwardKinematics(motion.skeleton)

@@ -121,10 +121,10 @@ def rest_rotations(rig: Rig, skeleton: Skeleton) -> np.ndarray:
 def rest_pose_from_frame(
     local_rotations: np.ndarray, skeleton: Skeleton, tol: float = 1e-6
 ) -> dict:
-    """{joint: rotation vector} of one frame's (J, 3, 3) local rotations, for a rig's `rest_pose`."""
+    """{joint: rotation vector} of one frame's (J, 3, 3) local rotations, for `rest_pose`."""
     rotvecs = Rotation.from_matrix(local_rotations).as_rotvec()
     return {
         name: [round(float(x), 6) for x in rv]
-        for name, rv in zip(skeleton.joint_names, rotvecs)
+        for name, rv in zip(skeleton.joint_names, rotvecs, strict=True)
         if np.linalg.norm(rv) > tol
     }

@@ -26,7 +26,7 @@ def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def frame_alignment(
     primary: np.ndarray, secondary: np.ndarray, p_to: np.ndarray, s_to: np.ndarray
 ) -> np.ndarray:
-    """(3, 3) rotation taking `primary` exactly onto `p_to` and `secondary` as near `s_to` as it can."""
+    """(3, 3) rotation taking `primary` onto `p_to` exactly and `secondary` near `s_to`."""
 
     def frame(p: np.ndarray, s: np.ndarray) -> np.ndarray:
         p = p / np.linalg.norm(p)
@@ -44,7 +44,7 @@ def rotation_angle(r: np.ndarray) -> np.ndarray:
 
 
 def geodesic_angle(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """(...,) angle in radians between rotation matrices a and b (..., 3, 3), stable near 0 and pi."""
+    """(...,) angle in radians between rotations a and b (..., 3, 3), stable near 0 and pi."""
     return roma.rotmat_geodesic_distance(a, b)
 
 

@@ -44,7 +44,8 @@ class Skeleton:
         n = len(self.joint_names)
         if len(self.parents) != n or self.offsets.shape[0] != n:
             raise ValueError(
-                f"skeleton has {n} names, {len(self.parents)} parents, {self.offsets.shape[0]} offsets"
+                f"skeleton has {n} names, {len(self.parents)} parents, "
+                f"{self.offsets.shape[0]} offsets"
             )
         if n == 0 or self.parents[0] != -1:
             raise ValueError("the root must be joint 0 with parent -1")

@@ -217,7 +217,7 @@ def _parse_values(
     if n_frames == 0:
         return np.zeros((0, n_chan))
     tokens = [ln.split() for _, ln in rows]
-    for (lineno, _), tok in zip(rows, tokens):
+    for (lineno, _), tok in zip(rows, tokens, strict=True):
         if len(tok) != n_chan:
             raise MotionFormatError(
                 path,
@@ -227,7 +227,7 @@ def _parse_values(
     try:
         data = np.array(tokens, dtype=np.float64)
     except ValueError:
-        for (lineno, _), tok in zip(rows, tokens):
+        for (lineno, _), tok in zip(rows, tokens, strict=True):
             for t in tok:
                 try:
                     float(t)
@@ -346,12 +346,8 @@ def save_bvh(motion: Motion, path: str | os.PathLike, units: str | float = "cm")
         for c in children[j]:
             write(c, depth + 1)
         if j in skel.end_sites:
-            out += [
-                f"{ind}\tEnd Site",
-                f"{ind}\t{{",
-                f"{ind}\t\tOFFSET {fmt(skel.end_sites[j] / s)}",
-            ]
-            out.append(f"{ind}\t}}")
+            end = fmt(skel.end_sites[j] / s)
+            out.extend([f"{ind}\tEnd Site", f"{ind}\t{{", f"{ind}\t\tOFFSET {end}", f"{ind}\t}}"])
         out.append(f"{ind}}}")
 
     write(0, 0)
