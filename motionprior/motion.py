@@ -61,9 +61,8 @@ class Motion:
         """(T, J, 3) per-frame parent-to-joint offsets (rest offsets unless translations move)."""
         if self.local_translations is not None:
             return self.local_translations
-        return np.broadcast_to(
-            self.skeleton.offsets, (self.num_frames, self.skeleton.num_joints, 3)
-        )
+        shape = (self.num_frames, self.skeleton.num_joints, 3)
+        return np.broadcast_to(self.skeleton.offsets, shape).copy()
 
     def slice(self, start: int = 0, stop: int | None = None) -> Motion:
         s = slice(start, stop)

@@ -50,115 +50,106 @@ def _fk_single(skeleton: Skeleton, local: np.ndarray) -> tuple[np.ndarray, np.nd
     return pos.numpy(), rot.numpy()
 
 
-def _point(skeleton: Skeleton, spec: str, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
-    """Position of "Joint" or "Joint:end" in a posed skeleton."""
-    name, _, end = spec.partition(":")
-    j = skeleton.index(name)
-    if not end:
-        return pos[j]
-    if j not in skeleton.end_sites:
-        raise KeyError(f"joint {name!r} has no end site")
-    return pos[j] + rot[j] @ skeleton.end_sites[j]
-
-
 def build_tpose(rig: Rig, skeleton: Skeleton) -> TPose:
-    """Normalise the rig's rest pose to the canonical T-pose (see module docstring)."""
+    """Normalise the rig's rest pose to the canonical T-pose (see module docstring).
+
+    Each followed joint is swung from *its own* rest frame onto its canonical direction,
+    independently of its parents' swings: the result does not depend on the order of swings,
+    and a segment's twist comes only from its own rest orientation. Bone vectors below a joint
+    turn with that joint's swing, so lengths are kept.
+    """
     world = _UP_TO_Y[rig.up]
-    local = rest_rotations(rig, skeleton)
+    pos, rot = _fk_single(skeleton, rest_rotations(rig, skeleton))
+    pos, rot = pos @ world.T, world @ rot  # rest pose in canonical world axes (Y up)
     tol = np.deg2rad(rig.tolerance_deg)
-    parents = skeleton.parents
     idx = {c: skeleton.index(rig.native(c)) for c in canonical.JOINTS if rig.native(c) is not None}
 
-    def canonical_point(c: str, pos: np.ndarray, rot: np.ndarray) -> np.ndarray | None:
+    def rest_point(spec: str) -> np.ndarray:
+        name, _, end = spec.partition(":")
+        j = skeleton.index(name)
+        if not end:
+            return pos[j]
+        if j not in skeleton.end_sites:
+            raise KeyError(f"rig {rig.name}: joint {name!r} has no end site")
+        return pos[j] + rot[j] @ skeleton.end_sites[j]
+
+    def canonical_point(c: str) -> np.ndarray | None:
         spec = rig.joints[c]
         if isinstance(spec, str):
             return pos[idx[c]]
-        if "at" in spec:
-            return _point(skeleton, spec["at"], pos, rot)
-        return None  # "between": no position of its own to aim at
+        return rest_point(spec["at"]) if "at" in spec else None
 
-    def aim_point(c: str, pos: np.ndarray, rot: np.ndarray) -> np.ndarray | None:
+    def aim_point(c: str) -> np.ndarray | None:
         """Where joint c's bone points: its first usable descendant on the primary chain."""
         origin = pos[idx[c]]
         child = canonical.PRIMARY_CHILD[c]
         while child is not None:
-            q = canonical_point(child, pos, rot)
+            q = canonical_point(child)
             if q is not None and np.linalg.norm(q - origin) > _MIN_BONE:
                 return q
             child = canonical.PRIMARY_CHILD[child]
         end = rig.ends.get(c)
         if isinstance(end, str):
-            q = _point(skeleton, end, pos, rot)
+            q = rest_point(end)
             if np.linalg.norm(q - origin) > _MIN_BONE:
                 return q
         return None
 
-    for c in canonical.JOINTS:
-        if c not in idx:
-            continue
-        n = idx[c]
-        pos, rot = _fk_single(skeleton, local)
-        target = aim_point(c, pos, rot)
+    # swing[c]: the rotation taking joint c's rest frame (and the bones it carries) to T
+    swing = {c: np.eye(3) for c in canonical.JOINTS}
+    for c in idx:
+        target = aim_point(c)
         if target is None:
-            continue  # nothing to aim with (a tip joint without end site): keep its rest frame
-        bone = world @ (target - pos[n])
+            continue  # a tip without a usable end site keeps its rest frame
+        bone = target - pos[idx[c]]
         want = canonical.T_DIRECTIONS[canonical.INDEX[c]]
         if c in canonical.SECONDARY:
-            a, b = canonical.SECONDARY[c]
-            pa, pb = canonical_point(a, pos, rot), canonical_point(b, pos, rot)
-            swing = frame_alignment(bone, world @ (pa - pb), want, np.array([1.0, 0, 0]))
+            a, b = (canonical_point(x) for x in canonical.SECONDARY[c])
+            s = frame_alignment(bone, a - b, want, np.array([1.0, 0, 0]))
         elif c in canonical.YAW_ONLY:
             # feet keep the rig's own flat-foot pitch; only their heading is set to forward
-            unit = bone / np.linalg.norm(bone)
-            swing = minimal_rotation(unit, np.array([0.0, unit[1], np.hypot(unit[0], unit[2])]))
+            u = bone / np.linalg.norm(bone)
+            s = minimal_rotation(u, np.array([0.0, u[1], np.hypot(u[0], u[2])]))
         else:
-            swing = minimal_rotation(bone, want)
-        if rotation_angle(swing) <= tol:
-            continue
-        swing = world.T @ swing @ world  # back into the rig's world axes
-        g_new = swing @ rot[n]
-        p = parents[n]
-        local[n] = g_new if p < 0 else rot[p].T @ g_new
-
-    pos, rot = _fk_single(skeleton, local)
-    for c, degrees in rig.twist.items():
-        # Anatomical twist of a limb chain about its own (straight) bone axis: positions do
-        # not move, only the frames in which the elbow or knee hinge is measured.
-        q = (
-            world.T
-            @ Rotation.from_rotvec(
-                np.deg2rad(degrees) * canonical.T_DIRECTIONS[canonical.INDEX[c]]
-            ).as_matrix()
-            @ world
+            s = minimal_rotation(bone, want)
+        if rotation_angle(s) > tol:
+            swing[c] = s
+    for limb, degrees in rig.twist.items():
+        # Anatomical twist of a limb and its hinge about the limb's own (straight) axis: no
+        # position moves, only the frames in which the elbow or knee hinge is measured.
+        q = Rotation.from_rotvec(
+            np.deg2rad(degrees) * canonical.T_DIRECTIONS[canonical.INDEX[limb]]
         )
-        n = idx[c]
-        p = parents[n]
-        local[n] = (rot[p].T if p >= 0 else np.eye(3)) @ q @ rot[n]
-    pos, rot = _fk_single(skeleton, local)
+        hinge = canonical.HINGES[limb][0]
+        for c in (limb, hinge):
+            swing[c] = q.as_matrix() @ swing[c]
+
     native_global = np.broadcast_to(np.eye(3), (len(canonical.JOINTS), 3, 3)).copy()
-    points = {}
-    for c in canonical.JOINTS:
-        if c in idx:
-            native_global[canonical.INDEX[c]] = rot[idx[c]]
-        q = canonical_point(c, pos, rot)
-        if q is not None:
-            points[c] = world @ q
-    for c in canonical.JOINTS:  # static joints placed between two others
-        spec = rig.joints[c]
-        if isinstance(spec, dict) and "between" in spec:
-            a, b = spec["between"]
-            points[c] = 0.5 * (points[a] + points[b])
+    for c, n in idx.items():
+        native_global[canonical.INDEX[c]] = world.T @ swing[c] @ rot[n]  # back in rig axes
+    # T-pose offsets: rest bone vectors turned by the swing of the joint that carries them
     offsets = np.zeros((len(canonical.JOINTS), 3))
     for i, c in enumerate(canonical.JOINTS):
         p = canonical.PARENTS[i]
-        if p >= 0:
-            offsets[i] = points[c] - points[canonical.JOINTS[p]]
+        here = canonical_point(c)
+        there = canonical_point(canonical.JOINTS[p]) if p >= 0 else None
+        if here is not None and there is not None:
+            offsets[i] = swing[canonical.JOINTS[p]] @ (here - there)
+    for c, spec in rig.joints.items():  # static joints placed midway between parent and child
+        if not (isinstance(spec, dict) and "between" in spec):
+            continue
+        a, b = spec["between"]
+        i, ib = canonical.INDEX[c], canonical.INDEX[b]
+        if canonical.PARENTS[i] != canonical.INDEX[a] or canonical.PARENTS[ib] != i:
+            raise ValueError(
+                f"rig {rig.name}: 'between' joint {c} must sit between parent and child"
+            )
+        offsets[i] = offsets[ib] = 0.5 * swing[a] @ (canonical_point(b) - canonical_point(a))
     ends = {}
     for c in canonical.END_JOINTS:
-        spec = rig.ends.get(c)
-        i = canonical.INDEX[c]
+        spec, i = rig.ends.get(c), canonical.INDEX[c]
         if isinstance(spec, str):
-            ends[i] = world @ _point(skeleton, spec, pos, rot) - points[c]
+            ends[i] = swing[c] @ (rest_point(spec) - canonical_point(c))
         elif isinstance(spec, dict) and "extend" in spec:
             ends[i] = spec["extend"] * offsets[i]
     skel = Skeleton(

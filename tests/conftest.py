@@ -19,5 +19,5 @@ def data_root() -> Path:
 def data_dir() -> Path:
     root = data_root()
     if not (root / "catalog.csv").exists():
-        pytest.fail(f"real data not found at {root}: set MOTIONPRIOR_DATA or put ../shared/data beside the repo")
+        pytest.fail(f"no data at {root}: set MOTIONPRIOR_DATA or put ../shared beside the repo")
     return root

@@ -38,7 +38,7 @@ ends:
   r_toe: {extend: 0.4}
 # limb twist so elbows flex about -/+Y and knees about +X (from the data:
 #   motionprior-data calibrate-rig bandai-bvh)
-twist: {l_shoulder: -27.21, r_shoulder: 30.49, l_hip: 4.48, r_hip: -13.38}
+twist: {l_shoulder: -7.8, r_shoulder: 9.84, l_hip: -2.07, r_hip: -19.89}
 # frame 0 of BandaiNamcoResearchInc__Bandai-Namco-Research-Motiondataset/Bandai-Namco-Research-Motiondataset-2/data/dataset-2_walk_normal_001.bvh
 # (regenerate: motionprior-data rest-pose <that file> --frame 0)
 rest_pose:

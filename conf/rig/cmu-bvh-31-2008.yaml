@@ -35,4 +35,4 @@ ends:
   r_toe: RightToeBase:end
 # limb twist so elbows flex about -/+Y and knees about +X (from the data:
 #   motionprior-data calibrate-rig cmu-asf,cmu-bvh-31,cmu-bvh-31-2008,cmu-bvh-31-max)
-twist: {l_shoulder: 29.3, r_shoulder: -28.92, l_hip: 0.05, r_hip: -0.08}
+twist: {l_shoulder: 29.32, r_shoulder: -29.41, l_hip: 0.05, r_hip: -0.08}

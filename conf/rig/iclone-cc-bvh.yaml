@@ -18,7 +18,7 @@ ends:
   r_toe: {extend: 0.4}
 # limb twist so elbows flex about -/+Y and knees about +X (from the data:
 #   motionprior-data calibrate-rig iclone-cc-bvh)
-twist: {l_shoulder: 20.62, r_shoulder: -20.37, l_hip: 0.11, r_hip: -0.07}
+twist: {l_shoulder: 31.28, r_shoulder: -31.03, l_hip: 0.1, r_hip: -0.09}
 # frame 0 of DragonForgedTheArtist__IClone-CMU-Mocap/All_BVH/subjects/007/007_05.bvh
 # (regenerate: motionprior-data rest-pose <that file> --frame 0)
 rest_pose:

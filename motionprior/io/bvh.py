@@ -163,9 +163,7 @@ def read_bvh(path: str | os.PathLike, units: str | float = "auto") -> Motion:
     if lines[first].split()[0].upper() != "HIERARCHY":
         raise MotionFormatError(path, "not a BVH file: first line is not HIERARCHY", first + 1)
     motion_at = next((i for i, ln in enumerate(lines) if ln.strip().upper() == "MOTION"), None)
-    if motion_at is None:
-        raise MotionFormatError(path, "no MOTION section", len(lines))
-    tk = _Tokens(path, lines, first + 1, motion_at)
+    tk = _Tokens(path, lines, first + 1, len(lines) if motion_at is None else motion_at)
     out: dict = {
         "names": [],
         "parents": [],
@@ -181,6 +179,8 @@ def read_bvh(path: str | os.PathLike, units: str | float = "auto") -> Motion:
     if tk.i < len(tk.items):
         tok, line = tk.items[tk.i]
         raise MotionFormatError(path, f"unexpected {tok!r} after the root joint", line)
+    if motion_at is None:
+        raise MotionFormatError(path, "no MOTION section after the hierarchy", len(lines))
 
     value, n = _parse_header_value(path, lines, motion_at + 1, "Frames")
     try:
@@ -299,9 +299,9 @@ def _build_motion(path: str, h: dict, data: np.ndarray, fps: float, units: str |
 def save_bvh(motion: Motion, path: str | os.PathLike, units: str | float = "cm") -> None:
     """Write `motion` as BVH in `units` (default cm); `read_bvh` reads back the same motion.
 
-    Every joint gets three rotation channels in its own rotation order (ZYX where it had none);
-    position channels go on the root and on joints whose translations move. The file is
-    written to a temporary name and renamed, so an interrupted write never leaves half a file.
+    Each joint keeps its own channel layout (`skeleton.channels`), completed to three rotation
+    channels, with position channels added where its translation moves. The file is written
+    to a temporary name and renamed, so an interrupted write never leaves half a file.
     """
     path = os.fspath(path)
     s = unit_scale(units)
@@ -311,22 +311,22 @@ def save_bvh(motion: Motion, path: str | os.PathLike, units: str | float = "cm")
     if motion.local_translations is not None:
         dev = np.abs(motion.local_translations - skel.offsets).max(axis=(0, 2))
         moving = dev > 1e-9
-    moving[0] = True
+    moving[0] = bool(np.abs(motion.root_positions - skel.offsets[0]).max() > 1e-12) or any(
+        c.endswith("position") for c in (skel.channels[0] if skel.channels else ())
+    )
     trans = motion.joint_offsets().copy() if T else np.zeros((0, J, 3))
     trans[:, 0] = motion.root_positions
 
     layouts, orders = [], []
     for j in range(J):
-        old = skel.channels[j] if skel.channels else ()
-        order = "".join(c[0] for c in old if c.endswith("rotation"))
-        order += "".join(a for a in "ZYX" if a not in order) if len(order) < 3 else ""
-        pos = [c for c in old if c.endswith("position")] or list(
-            ("Xposition", "Yposition", "Zposition")
-        )
-        pos += [f"{a}position" for a in "XYZ" if f"{a}position" not in pos]
-        chans = (pos if moving[j] else []) + [f"{a}rotation" for a in order]
+        # Keep the joint's own channel layout; add only what it lacks: missing rotation axes
+        # (appended), and position channels (prepended) where its translation moves.
+        old = list(skel.channels[j]) if skel.channels else []
+        chans = old + [f"{a}rotation" for a in "ZYX" if f"{a}rotation" not in old]
+        if moving[j]:
+            chans = [f"{a}position" for a in "XYZ" if f"{a}position" not in old] + chans
         layouts.append(chans)
-        orders.append(order)
+        orders.append("".join(c[0] for c in chans if c.endswith("rotation")))
 
     out = ["HIERARCHY"]
     children = [[] for _ in range(J)]
@@ -365,16 +365,18 @@ def save_bvh(motion: Motion, path: str | os.PathLike, units: str | float = "cm")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # gimbal lock: the angles still give the same matrix
         for j in range(J):
-            if moving[j]:
-                pos = trans[:, j] / s
-                cols += [pos[:, _AXIS[c[0]], None] for c in layouts[j] if c.endswith("position")]
-            if T:
-                eul = Rotation.from_matrix(motion.local_rotations[:, j]).as_euler(
-                    orders[j], degrees=True
-                )
-            else:
-                eul = np.zeros((0, 3))
-            cols.append(eul)
+            eul = (
+                Rotation.from_matrix(motion.local_rotations[:, j]).as_euler(orders[j], degrees=True)
+                if T
+                else np.zeros((0, 3))
+            )
+            k = 0
+            for c in layouts[j]:
+                if c.endswith("position"):
+                    cols.append(trans[:, j, _AXIS[c[0]], None] / s)
+                else:
+                    cols.append(eul[:, k, None])
+                    k += 1
     values = np.concatenate(cols, axis=1) if cols else np.zeros((T, 0))
     out += ["MOTION", f"Frames: {T}", f"Frame Time: {1.0 / motion.fps:.10g}"]
     out += [fmt(row) for row in values]

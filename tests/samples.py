@@ -1,0 +1,27 @@
+"""Small real samples of the catalog for the fast suite: one clip per rig (+ the CMU pairs)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from motionprior.catalog import Catalog, Clip
+
+PAIR_01_01 = (
+    "cyun9601__CMU-MOCAP-Data/data/CMU/asfamc/subjects/01/01_01.amc",
+    "facebookresearch__fairmotion/tests/data/01_01.bvh",
+)
+PAIR_02_01 = (
+    "cyun9601__CMU-MOCAP-Data/data/CMU/asfamc/subjects/02/02_01.amc",
+    "TMoCo__InverseKinematics/bvh/02_01.bvh",
+)
+SMALL_BVH = "TMoCo__InverseKinematics/bvh/02_01.bvh"  # 343 frames, CMU 31-joint
+SMALL_AMC = "cyun9601__CMU-MOCAP-Data/data/CMU/asfamc/subjects/02/02_01.amc"
+
+
+def one_per_rig(root: Path) -> list[Clip]:
+    """The shortest clip of every skeleton label in the catalog."""
+    best: dict[str, Clip] = {}
+    for c in Catalog.read(root):
+        if c.skeleton not in best or c.frames < best[c.skeleton].frames:
+            best[c.skeleton] = c
+    return [best[k] for k in sorted(best)]

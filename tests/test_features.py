@@ -1,0 +1,80 @@
+"""Pose vectors and windows, and their exact inverse."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from motionprior import canonical
+from motionprior.catalog import Catalog
+from motionprior.features import PoseFeaturizer, windows
+
+
+@pytest.fixture(scope="module")
+def walks(data_dir):
+    cat = Catalog.read(data_dir)
+    walking = cat.select(category="walking")
+    clips = (
+        walking.select(skeleton="cmu-asf").clips[:2]
+        + walking.select(skeleton="bandai-bvh").clips[:2]
+    )
+    return [cat.load(c, fps=60) for c in clips]
+
+
+def test_features_motion_features_is_exact(walks):
+    f = PoseFeaturizer.fit(walks)
+    for m in walks:
+        feats = f.from_motion(m)
+        back = f.to_motion(feats, m.skeleton, m.fps)
+        again = f.from_motion(back)
+        assert torch.allclose(again.pose, feats.pose, atol=1e-10)
+        assert torch.allclose(again.heading, feats.heading, atol=1e-12)
+        assert np.allclose(back.root_positions, m.root_positions)
+        # the motion itself is restored too: heading and root included
+        assert np.abs(back.local_rotations - m.local_rotations).max() < 1e-9
+
+
+def test_heading_is_not_in_the_pose(walks):
+    """Turning a motion about the vertical changes heading only, not the pose vectors."""
+    f = PoseFeaturizer.fit(walks)
+    m = walks[0]
+    turn = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])  # 90 deg about +Y
+    rots = m.local_rotations.copy()
+    rots[:, 0] = turn @ rots[:, 0]
+    p0, h0 = f.encode(torch.as_tensor(m.local_rotations))
+    p1, h1 = f.encode(torch.as_tensor(rots))
+    assert torch.allclose(p0, p1, atol=1e-9)
+    dh = torch.remainder(h1 - h0 + np.pi, 2 * np.pi) - np.pi
+    assert torch.allclose(dh, torch.full_like(dh, np.pi / 2), atol=1e-9)
+
+
+def test_non_moving_joints_are_masked(walks):
+    bandai = [m for m in walks if m.name.startswith("Bandai")]
+    f = PoseFeaturizer.fit(bandai)
+    assert canonical.INDEX["spine1"] not in f.moving  # Bandai has no joint there
+    f_all = PoseFeaturizer.fit(walks)
+    assert canonical.INDEX["spine1"] in f_all.moving  # CMU moves it
+    assert f_all.dim == 3 * (1 + len(f_all.moving))
+
+
+def test_windows_stack_previous_poses():
+    x = torch.arange(20.0).reshape(10, 2)
+    w = windows(x, 2)
+    assert w.shape == (8, 6)
+    assert torch.equal(w[0], torch.tensor([4.0, 5, 2, 3, 0, 1]))  # [x_2, x_1, x_0]
+    assert windows(x, 0).shape == (10, 2)
+    assert windows(x[:2], 2).shape == (0, 6)
+
+
+def test_decode_is_differentiable_and_batched(walks):
+    f = PoseFeaturizer.fit(walks)
+    x = f.from_motion(walks[0]).pose[:6].clone().reshape(2, 3, -1).requires_grad_(True)
+    r = f.decode(x)
+    assert r.shape == (2, 3, f.num_joints, 3, 3)
+    r[..., 2, 1, 0].sum().backward()
+    assert x.grad is not None and torch.isfinite(x.grad).all()
+    with pytest.raises(ValueError, match="pose vectors"):
+        f.decode(torch.zeros(f.dim + 1))
+    state = PoseFeaturizer.from_state_dict(f.state_dict())
+    assert state.moving == f.moving and np.allclose(state.fixed, f.fixed)

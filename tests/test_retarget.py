@@ -1,0 +1,190 @@
+"""Retargeting onto the canonical body: every clip, every rig, rest-pose normalisation."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from motionprior import canonical
+from motionprior.catalog import Catalog
+from motionprior.io import load_motion
+from motionprior.kinematics import ForwardKinematics
+from motionprior.motion import Motion
+from motionprior.retarget import build_tpose, calibrate_twist, hinge_axes, to_canonical
+from motionprior.rigs import detect_rig, load_rig
+from motionprior.rotations import rotation_angle
+from motionprior.skeleton import Skeleton
+from tests.samples import SMALL_BVH, one_per_rig
+
+
+def fk(m):
+    lt = None if m.local_translations is None else torch.as_tensor(m.local_translations)
+    p, r = ForwardKinematics(m.skeleton)(
+        torch.as_tensor(m.root_positions), torch.as_tensor(m.local_rotations), lt
+    )
+    return p.numpy(), r.numpy()
+
+
+def check_canonical(m: Motion) -> None:
+    assert m.skeleton.joint_names == canonical.JOINTS
+    r = m.local_rotations
+    assert np.isfinite(r).all() and np.isfinite(m.root_positions).all()
+    assert np.abs(r @ np.swapaxes(r, -1, -2) - np.eye(3)).max() < 1e-9
+    assert np.allclose(np.linalg.det(r), 1.0)
+
+
+def test_sample_of_every_rig_retargets(data_dir):
+    cat = Catalog.read(data_dir)
+    for clip in one_per_rig(data_dir):
+        check_canonical(cat.load(clip, fps=60))
+
+
+@pytest.mark.slow
+def test_every_catalog_clip_retargets(data_dir):
+    cat = Catalog.read(data_dir)
+    for clip in cat:
+        check_canonical(cat.load(clip))
+
+
+def test_every_rig_is_detected_from_its_joint_names(data_dir):
+    for clip in one_per_rig(data_dir):
+        m = load_motion(data_dir / clip.path, asf=data_dir / clip.asf if clip.asf else None)
+        assert detect_rig(m.skeleton).name == clip.skeleton
+
+
+def test_canonical_joints_sit_on_the_native_ones(data_dir):
+    """Where a canonical joint follows a native one, FK puts them in the same place."""
+    cat = Catalog.read(data_dir)
+    for clip in one_per_rig(data_dir):
+        rig = load_rig(clip.skeleton)
+        native = cat.load(clip, retarget=False)
+        pn, _ = fk(native)
+        pc, _ = fk(cat.load(clip))
+        for c in canonical.JOINTS:
+            n = rig.native(c)
+            if n is None:
+                continue
+            err = np.linalg.norm(
+                pc[:, canonical.INDEX[c]] - pn[:, native.skeleton.index(n)], axis=-1
+            )
+            # skipped native joints (CMU's upper neck, Neuron's Spine1) move what is above them
+            limit = 0.10 if c == "head" else 0.03
+            assert err.max() < limit, (clip.skeleton, c, err.max())
+
+
+def test_tpose_of_every_rig_is_the_canonical_tpose(data_dir):
+    """Identity canonical rotations: arms out along +-X, legs down, spine up, feet forward."""
+    for clip in one_per_rig(data_dir):
+        native = load_motion(data_dir / clip.path, asf=data_dir / clip.asf if clip.asf else None)
+        rig = load_rig(clip.skeleton)
+        tp = build_tpose(rig, native.skeleton)
+        tol = max(rig.tolerance_deg, 1e-3) + 1.0
+        for c, (_, _, want) in zip(canonical.JOINTS, canonical.CANONICAL, strict=True):
+            child = canonical.PRIMARY_CHILD[c]
+            if child is None or c in canonical.YAW_ONLY or c == "pelvis":
+                continue
+            bone = tp.skeleton.offsets[canonical.INDEX[child]]
+            if np.linalg.norm(bone) < 0.01:
+                continue
+            angle = np.degrees(np.arccos(np.clip(bone @ want / np.linalg.norm(bone), -1, 1)))
+            assert angle < tol, (clip.skeleton, c, angle)
+        foot = tp.skeleton.offsets[canonical.INDEX["l_toe"]]
+        assert foot[2] > 0.9 * np.hypot(foot[0], foot[2])  # points forward
+
+
+def test_same_posture_same_canonical_rotations_whatever_the_rest_pose(data_dir):
+    """A rig whose rest is an A-pose (arms 45 deg down) gives the rotations of the T-pose rig.
+
+    Minimal swings leave a rest-dependent residual twist of the arm (2-3 deg here), which the
+    limb-twist calibration removes: each rig is calibrated on its own clips, as a new rig is.
+    """
+    cat = Catalog.read(data_dir)
+    motions = [cat.load(c, retarget=False) for c in cat.select(skeleton="cmu-bvh-31").clips[:6]]
+    rig = load_rig("cmu-bvh-31")
+    a_pose = replace(rig, rest="pose", rest_pose={"LeftArm": [0, 0, -0.8], "RightArm": [0, 0, 0.8]})
+    rig = replace(rig, twist=calibrate_twist([(rig, m) for m in motions]))
+    a_pose = replace(a_pose, twist=calibrate_twist([(a_pose, m) for m in motions]))
+    for m in motions[:2]:
+        t, a = to_canonical(m, rig), to_canonical(m, a_pose)
+        ang = np.degrees(rotation_angle(np.swapaxes(t.local_rotations, -1, -2) @ a.local_rotations))
+        assert ang.mean() < 0.05 and ang.max() < 0.5, (ang.mean(), ang.max())
+
+
+def test_same_posture_same_canonical_rotations_whatever_the_joint_frames(data_dir):
+    """Re-express every joint of a rig in an arbitrary constant frame (as other exporters do):
+    the native rotations all change, the canonical ones do not."""
+    m = load_motion(data_dir / SMALL_BVH)
+    sk = m.skeleton
+    q = Rotation.random(sk.num_joints, random_state=3).as_matrix()
+    par = np.array(sk.parents)
+    qp = np.where(par[:, None, None] >= 0, q[np.maximum(par, 0)], np.eye(3))
+    # new local L' = Qp^T L Q, new offsets o' = Qp^T o: the same positions, other frames
+    local = np.swapaxes(qp, -1, -2) @ m.local_rotations @ q
+    offsets = (np.swapaxes(qp, -1, -2) @ sk.offsets[..., None])[..., 0]
+    ends = {j: q[j].T @ v for j, v in sk.end_sites.items()}
+    other = Motion(
+        m.name,
+        m.fps,
+        Skeleton(sk.joint_names, sk.parents, offsets, sk.channels, ends),
+        m.root_positions,
+        local,
+    )
+    assert np.abs(fk(other)[0] - fk(m)[0]).max() < 1e-9
+    assert np.degrees(rotation_angle(np.swapaxes(local, -1, -2) @ m.local_rotations)).mean() > 30
+    rig = load_rig("cmu-bvh-31")
+    # its rest pose, in its own frames, is CMU's T-pose: L_rest = Qp^T Q
+    rest = Rotation.from_matrix(np.swapaxes(qp, -1, -2) @ q).as_rotvec()
+    other_rig = replace(
+        rig, rest="pose", rest_pose={n: list(r) for n, r in zip(sk.joint_names, rest, strict=True)}
+    )
+    a, b = to_canonical(m, rig), to_canonical(other, other_rig)
+    ang = np.degrees(rotation_angle(np.swapaxes(a.local_rotations, -1, -2) @ b.local_rotations))
+    assert ang.max() < 1e-4  # arccos near 0 turns float64 round-off into ~1e-5 deg
+
+
+# rig families calibrated together (`motionprior-data calibrate-rig a,b,...`, 80 clips at most)
+FAMILIES = [
+    ["cmu-asf", "cmu-bvh-31", "cmu-bvh-31-2008", "cmu-bvh-31-max"],
+    ["bandai-bvh"],
+    ["iclone-cc-bvh"],
+    ["boxing-toes-bvh-20"],
+    ["neuron-bvh-59", "neuron-bvh-60-ref"],
+]
+
+
+def hinge_errors(cat, family, max_clips) -> dict[str, float]:
+    """Angle (deg) between each hinge's measured flexion axis and the canonical one."""
+    axes = hinge_axes([cat.load(c) for c in cat.select(skeleton=family).clips[:max_clips]])
+    out = {}
+    for limb, (hinge, want) in canonical.HINGES.items():
+        if hinge not in axes:
+            continue
+        # the part of the axis along the limb (e.g. forearm pronation) is not what a twist sets
+        d = canonical.T_DIRECTIONS[canonical.INDEX[limb]]
+        a = axes[hinge] - (axes[hinge] @ d) * d
+        out[hinge] = float(
+            np.degrees(np.arccos(np.clip(a @ np.asarray(want) / np.linalg.norm(a), -1, 1)))
+        )
+    return out
+
+
+def test_hinges_flex_about_the_canonical_axes(data_dir):
+    """Knees flex about +X and elbows about -/+Y on CMU and Bandai data alike."""
+    cat = Catalog.read(data_dir)
+    for family in FAMILIES[:2]:
+        errs = hinge_errors(cat, family, 8)
+        assert len(errs) == 4 and max(errs.values()) < 15, (family, errs)
+
+
+@pytest.mark.slow
+def test_limb_twists_in_conf_rig_match_the_data(data_dir):
+    """Regression check of conf/rig twists: on the clips they were calibrated from, every
+    family's hinges flex about the canonical axes."""
+    cat = Catalog.read(data_dir)
+    for family in FAMILIES:
+        errs = hinge_errors(cat, family, 80)
+        assert max(errs.values()) < 5, (family, errs)
