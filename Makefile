@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 export MOTIONPRIOR_DATA ?= $(abspath ../shared/data)
 
-.PHONY: install test test-fast lint bench clean
+.PHONY: install test test-fast lint bench smoke table2 table3 sweep-kd clean
 
 install: $(VENV)/.installed
 
@@ -26,6 +26,25 @@ lint: install
 
 bench: install
 	$(PY) -m bench
+
+# The paper's evaluation. Both tables come from one sweep (runs/paper): table2 runs its full18
+# jobs, table3 all of them (full18 for the ratio); finished jobs are skipped on a rerun.
+table2: install
+	$(VENV)/bin/motionprior-eval +experiment=paper hydra.sweeper.params.markerset=full18
+	$(VENV)/bin/motionprior-tables runs/paper --table 2
+
+table3: install
+	$(VENV)/bin/motionprior-eval +experiment=paper
+	$(VENV)/bin/motionprior-tables runs/paper --table 3
+
+# Same pipeline, small subset (CI).
+smoke: install
+	$(VENV)/bin/motionprior-eval +experiment=smoke eval.progress=false
+	$(VENV)/bin/motionprior-tables runs/smoke --table 3
+
+sweep-kd: install
+	$(VENV)/bin/motionprior-eval +experiment=sweep_kd
+	$(VENV)/bin/motionprior-plot-kd runs/sweep_kd
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

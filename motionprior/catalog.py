@@ -34,6 +34,7 @@ class Clip:
     description: str = ""
     license: str = ""
     asf: str = ""
+    sha256: str = ""
 
     @property
     def name(self) -> str:
@@ -79,6 +80,7 @@ class Catalog:
                             description=row.get("description", "") or "",
                             license=row.get("license", "") or "",
                             asf=row.get("asf", "") or "",
+                            sha256=row.get("sha256", "") or "",
                         )
                     )
                 except (TypeError, ValueError) as e:

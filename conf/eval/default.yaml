@@ -1,0 +1,16 @@
+# @package eval
+folds: 5               # k-fold over the category's clips; "loo" = the paper's leave-one-out
+max_test_clips: null   # reconstruct at most this many clips per category (spread over rigs)
+max_test_seconds: null # crop each held-out clip
+batch_size: 64         # sequences reconstructed together
+orientations: true     # markers give orientation as well as position
+noise_cm: 0.0
+noise_deg: 0.0
+dropout: 0.0           # fraction of marker samples missing
+burst_frames: 1        # ... in bursts of this many frames
+seed: 0
+figures: true
+save_bvh: false
+progress: true
+force: false           # rerun even if metrics.json exists
+threads: null

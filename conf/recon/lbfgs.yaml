@@ -1,0 +1,17 @@
+# @package recon
+# MAP reconstruction (paper sec. 4.2): per frame, L-BFGS (strong Wolfe) on
+# E_lik(markers) + E_prior(window), warm-started from the previous frame.
+sigma_p: 0.01          # marker position noise, metres
+sigma_r: 0.05          # marker orientation noise, radians
+window: 1              # m: previous poses in the prior's window
+prior_weight: 1.0
+use_orientation: true
+solver: batched        # batched (per-problem L-BFGS, batched) | summed | each (references)
+max_iter: 20
+first_max_iter: 200
+history_size: 10
+tolerance_grad: 1.0e-5
+tolerance_change: 1.0e-9
+extrapolate: true
+dtype: float64
+device: cpu

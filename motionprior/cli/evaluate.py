@@ -1,0 +1,26 @@
+"""`motionprior-eval`: one evaluation job, or a Hydra multirun of them.
+
+motionprior-eval prior=ppca data=golf data.db=whole markerset=full18
+motionprior-eval -m prior=fa,ppca data=walking,golf data.db=self,whole
+motionprior-eval +experiment=table3        # the paper's Table 3 sweep (see conf/experiment)
+"""
+
+from __future__ import annotations
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from motionprior.paths import config_dir
+
+
+@hydra.main(config_path=str(config_dir()), config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> float:
+    from motionprior.evaluation.job import run_job
+
+    metrics = run_job(cfg, HydraConfig.get().runtime.output_dir)
+    return float(metrics["err_deg"])
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,70 @@
+"""`motionprior-fit prior=ppca data=walking`: fit a prior on a catalog selection and save it.
+
+Writes `prior.pt` (load with motionprior.priors.load_prior), `featurizer.json` (the pose
+layout the prior's windows use) and TensorBoard events with the log-likelihood per EM
+iteration, into `out` (default runs/priors/<prior>-<category>-<db>).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from motionprior.paths import config_dir
+
+
+@hydra.main(config_path=str(config_dir()), config_name="fit", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    from torch.utils.tensorboard import SummaryWriter
+
+    from motionprior.catalog import Catalog
+    from motionprior.dataset import load_canonical
+    from motionprior.evaluation.prior_cache import training_windows
+    from motionprior.features import PoseFeaturizer
+    from motionprior.priors import build_prior
+
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cat = Catalog.read(cfg.data.root, cfg.data.catalog)
+    clips = cat.clips if cfg.data.db == "whole" else cat.select(category=cfg.data.category).clips
+    motions = load_canonical(cat, clips, cfg.data.fps, Path(cfg.paths.cache) / "motions")
+    feat = PoseFeaturizer.fit(motions)
+    X = training_windows(
+        motions, feat, cfg.recon.window, cfg.data.train_stride, cfg.data.max_windows, cfg.seed
+    )
+    options = {
+        k: v for k, v in OmegaConf.to_container(cfg.prior, resolve=True).items() if k != "name"
+    }
+    if cfg.prior.name == "none":
+        raise SystemExit("motionprior-fit: prior=none has nothing to fit")
+    writer = SummaryWriter(str(out / "tb"))
+    print(
+        f"fitting {cfg.prior.name} on {X.shape[0]} windows of {X.shape[1]} values "
+        f"from {len(clips)} clips"
+    )
+    prior = build_prior(cfg.prior.name, **options).fit(
+        X, verbose=True, on_iteration=lambda it, v: writer.add_scalar("fit/mean_loglik", v, it)
+    )
+    writer.close()
+    tmp = out / f".prior.pt.tmp{os.getpid()}"
+    prior.save(tmp)
+    os.replace(tmp, out / "prior.pt")
+    meta = {
+        "featurizer": feat.state_dict(),
+        "prior": OmegaConf.to_container(cfg.prior, resolve=True),
+        "data": OmegaConf.to_container(cfg.data, resolve=True),
+        "window": cfg.recon.window,
+        "clips": [c.key for c in clips],
+        "train_windows": int(X.shape[0]),
+        "history": [float(v) for v in prior.history],
+    }
+    (out / "featurizer.json").write_text(json.dumps(meta, indent=1))
+    print(f"saved {out / 'prior.pt'} (final mean log-likelihood {prior.history[-1]:.3f})")
+
+
+if __name__ == "__main__":
+    main()

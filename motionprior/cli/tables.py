@@ -1,0 +1,45 @@
+"""`motionprior-tables SWEEP_DIR [--table 2|3] [--out DIR]`: Tables 2/3 as Markdown and CSV."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from motionprior.evaluation.tables import PRIOR_ORDER, collect, missing_cells, tables
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="motionprior-tables", description=__doc__)
+    p.add_argument("sweep_dir")
+    p.add_argument("--table", choices=["2", "3"], default="3")
+    p.add_argument("--metric", default="err_deg", help="err_deg (default), err_cm, root_cm, jitter")
+    p.add_argument(
+        "--out", default=None, help="folder for the CSV/Markdown files (default SWEEP_DIR)"
+    )
+    args = p.parse_args(argv)
+    jobs = collect(args.sweep_dir)
+    if not jobs:
+        print(
+            f"motionprior-tables: no finished jobs (metrics.json) under {args.sweep_dir}",
+            file=sys.stderr,
+        )
+        return 2
+    out = Path(args.out or args.sweep_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for name, (md, csv_text) in tables(jobs, args.table, args.metric).items():
+        print(md, end="\n\n")
+        suffix = "" if args.metric == "err_deg" else f"_{args.metric}"
+        (out / f"{name}{suffix}.md").write_text(md + "\n")
+        (out / f"{name}{suffix}.csv").write_text(csv_text)
+    markersets = ["full18"] + (["sparse6"] if args.table == "3" else [])
+    priors = [p for p in PRIOR_ORDER if any(j["prior"] == p for j in jobs)]
+    gaps = missing_cells(jobs, markersets, priors)
+    if gaps:
+        print(f"{len(gaps)} cells have no finished job yet, e.g. {gaps[0]}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""Canonical motion databases: catalog selections loaded, retargeted, resampled and cached.
+
+Loading and retargeting the whole catalog takes about a minute; every evaluation job needs it,
+so each clip's canonical motion is cached on disk (rotation vectors, float64), keyed by the
+clip's content hash, the frame rate, the rig config and the library version. A cache file is
+written atomically; a stale or corrupt one is simply rebuilt.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+from tqdm.auto import tqdm
+
+from motionprior import __version__, canonical
+from motionprior.catalog import Catalog, Clip
+from motionprior.motion import Motion
+from motionprior.rigs import rig_dir
+from motionprior.skeleton import Skeleton
+
+CACHE_FORMAT = 1
+
+
+def _rig_hash(name: str) -> str:
+    return hashlib.sha1((rig_dir() / f"{name}.yaml").read_bytes()).hexdigest()[:12]
+
+
+def clip_cache_key(catalog: Catalog, clip: Clip, fps: float | None) -> str:
+    """Content hash of everything the canonical motion depends on."""
+    path = catalog.root / clip.path
+    st = path.stat()
+    content = getattr(clip, "sha256", "") or f"{st.st_size}:{st.st_mtime_ns}"
+    parts = [clip.path, content, str(fps), _rig_hash(clip.skeleton), __version__, str(CACHE_FORMAT)]
+    if clip.asf:
+        asf = catalog.root / clip.asf
+        parts.append(f"{asf.stat().st_size}:{asf.stat().st_mtime_ns}")
+    return hashlib.sha1("|".join(parts).encode()).hexdigest()[:20]
+
+
+def _save(path: Path, m: Motion) -> None:
+    rotvec = Rotation.from_matrix(m.local_rotations.reshape(-1, 3, 3)).as_rotvec()
+    tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
+    np.savez(
+        tmp,
+        rotvec=rotvec.reshape(m.num_frames, -1, 3),
+        root=m.root_positions,
+        offsets=m.skeleton.offsets,
+        ends=json.dumps({int(k): v.tolist() for k, v in m.skeleton.end_sites.items()}),
+        fps=m.fps,
+        name=m.name,
+    )
+    os.replace(tmp, path)
+
+
+def _load(path: Path) -> Motion:
+    with np.load(path) as z:
+        T = z["rotvec"].shape[0]
+        rots = Rotation.from_rotvec(z["rotvec"].reshape(-1, 3)).as_matrix().reshape(T, -1, 3, 3)
+        ends = {int(k): np.array(v) for k, v in json.loads(str(z["ends"])).items()}
+        skel = Skeleton(
+            list(canonical.JOINTS), list(canonical.PARENTS), z["offsets"], None, ends, "canonical"
+        )
+        return Motion(str(z["name"]), float(z["fps"]), skel, z["root"], rots)
+
+
+def load_canonical(
+    catalog: Catalog,
+    clips: Sequence[Clip],
+    fps: float | None,
+    cache_dir: str | os.PathLike | None = None,
+    progress: bool = True,
+) -> list[Motion]:
+    """Canonical motions of `clips` at `fps` (T-pose frames dropped), from the cache when valid."""
+    cache = Path(cache_dir) if cache_dir else None
+    if cache:
+        cache.mkdir(parents=True, exist_ok=True)
+    out = []
+    for clip in tqdm(clips, desc="loading clips", disable=not progress, leave=False):
+        path = cache / f"{clip_cache_key(catalog, clip, fps)}.npz" if cache else None
+        motion = None
+        if path is not None and path.exists():
+            try:
+                motion = _load(path)
+            except (OSError, ValueError, KeyError):
+                motion = None  # corrupt or old: rebuild below
+        if motion is None:
+            motion = catalog.load(clip, fps=fps)
+            if path is not None:
+                _save(path, motion)
+        motion.name = clip.key
+        out.append(motion)
+    return out

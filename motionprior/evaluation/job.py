@@ -1,0 +1,183 @@
+"""One evaluation job: one prior x category x database x markerset, over all its folds.
+
+Writes into its run directory: `config.yaml` (resolved), `metrics.json` (summary, per joint,
+per clip, per fold), `per_joint.csv`, `per_clip.csv` and TensorBoard events under `tb/`.
+`metrics.json` is written last and atomically: its presence means the job is done, so a rerun
+of a sweep skips it.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import os
+import time
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import torch
+from lightning.pytorch.loggers import TensorBoardLogger
+from omegaconf import DictConfig, OmegaConf
+from torch.utils.data import DataLoader
+
+from motionprior import canonical
+from motionprior.catalog import Catalog
+from motionprior.dataset import load_canonical
+from motionprior.evaluation.corruption import corrupt_markers
+from motionprior.evaluation.lightning_module import (
+    FoldBatches,
+    ReconstructionEvaluator,
+    TestItem,
+    TestSequences,
+    collate,
+)
+from motionprior.evaluation.prior_cache import fit_or_load
+from motionprior.evaluation.protocol import make_splits
+from motionprior.markers import markerset_from_dict, synthesize_markers
+from motionprior.reconstruct import ReconConfig, Reconstructor
+
+log = logging.getLogger(__name__)
+DONE = "metrics.json"
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def prior_config(cfg: DictConfig) -> dict | None:
+    p = OmegaConf.to_container(cfg.prior, resolve=True)
+    return None if p["name"] == "none" else p
+
+
+def data_config(cfg: DictConfig) -> dict:
+    return {
+        "fps": cfg.data.fps,
+        "window": cfg.recon.window,
+        "stride": cfg.data.train_stride,
+        "max_windows": cfg.data.max_windows,
+        "seed": cfg.eval.seed,
+    }
+
+
+def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
+    """Run (or skip, if already done) the job `cfg`; returns its metrics."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    done = out / DONE
+    if done.exists() and not cfg.eval.force:
+        log.info("already done: %s", done)
+        return json.loads(done.read_text())
+    t_start = time.perf_counter()
+    torch.set_num_threads(int(cfg.eval.threads) if cfg.eval.threads else torch.get_num_threads())
+    _atomic_write(out / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    cat = Catalog.read(cfg.data.root, cfg.data.catalog)
+    cache = Path(cfg.paths.cache)
+    splits = make_splits(
+        cat, cfg.data.category, cfg.data.db, cfg.eval.folds, cfg.eval.max_test_clips, cfg.eval.seed
+    )
+
+    def load(clips):
+        return load_canonical(
+            cat, clips, cfg.data.fps, cache / "motions", progress=cfg.eval.progress
+        )
+
+    markerset = markerset_from_dict(OmegaConf.to_container(cfg.markerset, resolve=True))
+    recon_cfg = ReconConfig(**OmegaConf.to_container(cfg.recon, resolve=True))
+    rng = np.random.default_rng(cfg.eval.seed)
+    reconstructors, items, folds_info = {}, [], []
+    for split in splits:
+        prior, feat, info = fit_or_load(
+            prior_config(cfg), split.train, load, data_config(cfg), cache / "priors"
+        )
+        folds_info.append({"fold": split.fold, "test": [c.key for c in split.test], **info})
+        for ref in load(split.test):
+            if cfg.eval.max_test_seconds:
+                ref = ref.slice(0, int(round(cfg.eval.max_test_seconds * ref.fps)))
+            pos, rot = synthesize_markers(ref, markerset)
+            pos, rot = corrupt_markers(
+                pos,
+                rot if cfg.eval.orientations else None,
+                noise_cm=cfg.eval.noise_cm,
+                noise_deg=cfg.eval.noise_deg,
+                dropout=cfg.eval.dropout,
+                burst_frames=cfg.eval.burst_frames,
+                rng=rng,
+            )
+            items.append(TestItem(split.fold, ref, pos, rot))
+        reconstructors[split.fold] = Reconstructor(
+            feat, prior, markerset, items[-1].reference.skeleton, recon_cfg
+        )
+    # every fold's featurizer moves the same canonical joints when data allow; the summary
+    # averages over joints any fold reconstructs (the root's tilt is reported apart)
+    moving = sorted(set().union(*(r.featurizer.moving for r in reconstructors.values())))
+    hparams = {
+        "prior": cfg.prior.name,
+        "n_components": cfg.prior.get("n_components", 0),
+        "latent_dim": cfg.prior.get("latent_dim", 0),
+        "category": cfg.data.category,
+        "db": cfg.data.db,
+        "markerset": cfg.markerset.name,
+        "fps": cfg.data.fps,
+        "window": cfg.recon.window,
+        "solver": cfg.recon.solver,
+        "noise_cm": cfg.eval.noise_cm,
+        "dropout": cfg.eval.dropout,
+    }
+    module = ReconstructionEvaluator(
+        reconstructors, list(canonical.JOINTS), moving, hparams, cfg.eval.figures
+    )
+    loader = DataLoader(
+        TestSequences(items),
+        batch_sampler=FoldBatches(items, cfg.eval.batch_size),
+        collate_fn=collate,
+    )
+    logger = TensorBoardLogger(str(out), name="tb", version="", default_hp_metric=False)
+    trainer = L.Trainer(
+        accelerator="cpu" if recon_cfg.device == "cpu" else "auto",
+        devices=1,
+        logger=logger,
+        inference_mode=False,  # MAP reconstruction needs autograd inside the test loop
+        enable_checkpointing=False,
+        enable_model_summary=False,
+        enable_progress_bar=cfg.eval.progress,
+    )
+    trainer.test(module, dataloaders=loader, verbose=False)
+    s = module.summary
+    s.update(
+        job={k: v for k, v in hparams.items()},
+        folds=folds_info,
+        wall_seconds=time.perf_counter() - t_start,
+    )
+    _write_csvs(out, s)
+    if cfg.eval.save_bvh:
+        _save_bvhs(out / "bvh", module)
+    _atomic_write(done, json.dumps(s, indent=1))
+    return s
+
+
+def _write_csvs(out: Path, s: dict) -> None:
+    with open(out / "per_joint.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["joint", "err_deg", "err_cm"])
+        for j, v in s["per_joint_deg"].items():
+            w.writerow([j, f"{v:.4f}", f"{s['per_joint_cm'][j]:.4f}"])
+    with open(out / "per_clip.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["clip", "err_deg"])
+        for c, v in s["per_clip_deg"].items():
+            w.writerow([c, f"{v:.4f}"])
+
+
+def _save_bvhs(folder: Path, module: ReconstructionEvaluator) -> None:
+    from motionprior.io import save_bvh
+    from motionprior.motion import Motion
+
+    folder.mkdir(exist_ok=True)
+    for item, local, root in module.results:
+        ref = item.reference
+        name = ref.name.replace("/", "__")
+        save_bvh(Motion(name, ref.fps, ref.skeleton, root, local), folder / f"{name}.bvh")

@@ -1,0 +1,143 @@
+"""Lightning drives the evaluation loop: each test batch is a group of held-out sequences of
+one fold, reconstructed together; the epoch end logs per-joint errors, hparams and figures to
+TensorBoard."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import lightning as L
+import numpy as np
+import torch
+from torch.utils.data import Dataset, Sampler
+
+from motionprior.evaluation.metrics import SequenceErrors, sequence_errors, summarize
+from motionprior.motion import Motion
+from motionprior.reconstruct import Reconstructor, sequences_from_markers
+
+
+@dataclass
+class TestItem:
+    fold: int
+    reference: Motion  # canonical reference motion
+    positions: np.ndarray  # (T, M, 3) marker input, NaN where missing
+    rotations: np.ndarray | None  # (T, M, 3, 3)
+
+
+class TestSequences(Dataset):
+    def __init__(self, items: list[TestItem]):
+        self.items = items
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, i: int) -> TestItem:
+        return self.items[i]
+
+
+class FoldBatches(Sampler[list[int]]):
+    """Batches of up to `batch_size` sequences of one fold, of similar lengths (less padding)."""
+
+    def __init__(self, items: list[TestItem], batch_size: int):
+        self.batches: list[list[int]] = []
+        for fold in sorted({it.fold for it in items}):
+            idx = sorted(
+                (i for i, it in enumerate(items) if it.fold == fold),
+                key=lambda i: -items[i].positions.shape[0],
+            )
+            self.batches += [idx[s : s + batch_size] for s in range(0, len(idx), batch_size)]
+
+    def __iter__(self) -> Iterator[list[int]]:
+        return iter(self.batches)
+
+    def __len__(self) -> int:
+        return len(self.batches)
+
+
+def collate(items: list[TestItem]) -> list[TestItem]:
+    return items
+
+
+class ReconstructionEvaluator(L.LightningModule):
+    """Test-only module: reconstructs batches and accumulates SequenceErrors.
+
+    reconstructors: fold -> Reconstructor (each fold has its own prior).
+    summary_joints: the joints the rotation error averages over.
+    """
+
+    def __init__(
+        self,
+        reconstructors: dict[int, Reconstructor],
+        joint_names: list[str],
+        summary_joints: list[int],
+        hparams: dict,
+        figures: bool = True,
+    ):
+        super().__init__()
+        self.reconstructors = reconstructors
+        self.joint_names = joint_names
+        self.summary_joints = summary_joints
+        self.run_hparams = hparams
+        self.figures = figures
+        self.errors: list[SequenceErrors] = []
+        self.results: list[tuple[TestItem, np.ndarray, np.ndarray]] = []
+        self.summary: dict = {}
+        self.solver_stats = {"frames": 0, "iterations": 0, "seconds": 0.0}
+
+    def test_step(self, batch: list[TestItem], batch_idx: int) -> None:
+        import time
+
+        rec = self.reconstructors[batch[0].fold]
+        seq = sequences_from_markers(
+            [it.reference.skeleton for it in batch],
+            [it.positions for it in batch],
+            None if batch[0].rotations is None else [it.rotations for it in batch],
+            [it.reference.name for it in batch],
+        )
+        t0 = time.perf_counter()
+        with torch.enable_grad():
+            out = rec.reconstruct(seq)
+        self.solver_stats["seconds"] += time.perf_counter() - t0
+        errs = []
+        for b, item in enumerate(batch):
+            n = item.reference.num_frames
+            local = out.local_rotations[b, :n].cpu().numpy()
+            root = out.root_positions[b, :n].cpu().numpy()
+            e = sequence_errors(item.reference, local, root)
+            errs.append(e)
+            self.results.append((item, local, root))
+            self.solver_stats["frames"] += n
+            self.solver_stats["iterations"] += int(out.iterations[b, :n].sum())
+        self.errors += errs
+        batch_err = float(np.mean([e.rot_deg[:, self.summary_joints].mean() for e in errs]))
+        self.log("batch/err_deg", batch_err, batch_size=len(batch), prog_bar=True)
+
+    def on_test_epoch_end(self) -> None:
+        s = summarize(self.errors, self.summary_joints, self.joint_names)
+        s["solver_fps"] = self.solver_stats["frames"] / max(self.solver_stats["seconds"], 1e-9)
+        s["solver_iterations_per_frame"] = self.solver_stats["iterations"] / max(
+            self.solver_stats["frames"], 1
+        )
+        self.summary = s
+        logger = self.logger
+        if logger is None:
+            return
+        tb = logger.experiment
+        for name, v in s["per_joint_deg"].items():
+            tb.add_scalar(f"err_deg/{name}", v, 0)
+        for name, v in s["per_joint_cm"].items():
+            tb.add_scalar(f"err_cm/{name}", v, 0)
+        headline = {
+            k: s[k] for k in ("err_deg", "err_cm", "root_cm", "root_deg", "jitter", "solver_fps")
+        }
+        for k, v in headline.items():
+            tb.add_scalar(f"summary/{k}", v, 0)
+        logger.log_hyperparams(
+            self.run_hparams, metrics={f"hparams/{k}": v for k, v in headline.items()}
+        )
+        if self.figures:
+            from motionprior.evaluation.figures import log_figures
+
+            log_figures(tb, self)
+        tb.flush()

@@ -1,0 +1,115 @@
+"""Fitted priors cached on disk, keyed by the prior config, the training clips and the data.
+
+A fold's prior depends on: the prior's config (family, K, d, reg_covar, tol, max_iter, seed),
+the exact training clips (keys and content hashes), how windows are made (fps, window m,
+stride, cap) and the library version. The key is a hash of all of it; the prior file and its
+featurizer/metadata JSON are written to temporary names and renamed, so an interrupted fit
+never leaves a file that looks finished.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from motionprior import __version__
+from motionprior.catalog import Clip
+from motionprior.features import PoseFeaturizer, windows
+from motionprior.motion import Motion
+from motionprior.priors import build_prior, load_prior
+
+
+def training_windows(
+    motions: Sequence[Motion],
+    featurizer: PoseFeaturizer,
+    window: int,
+    stride: int = 1,
+    max_windows: int | None = None,
+    seed: int = 0,
+) -> torch.Tensor:
+    """(N, (window + 1) D) float64 windows of every clip, every `stride`-th, capped at random."""
+    parts = [windows(featurizer.from_motion(m).pose, window)[::stride] for m in motions]
+    X = torch.cat(parts)
+    if max_windows is not None and X.shape[0] > max_windows:
+        idx = np.sort(np.random.default_rng(seed).choice(X.shape[0], max_windows, replace=False))
+        X = X[torch.as_tensor(idx)]
+    return X
+
+
+def prior_key(prior_cfg: dict, clips: Sequence[Clip], data_cfg: dict) -> str:
+    blob = json.dumps(
+        {
+            "prior": prior_cfg,
+            "clips": sorted(f"{c.key}:{c.sha256 or c.frames}" for c in clips),
+            "data": data_cfg,
+            "version": __version__,
+        },
+        sort_keys=True,
+    )
+    return hashlib.sha1(blob.encode()).hexdigest()[:20]
+
+
+def fit_or_load(
+    prior_cfg: dict | None,
+    clips: Sequence[Clip],
+    load_motions: Callable[[Sequence[Clip]], list[Motion]],
+    data_cfg: dict,
+    cache_dir: str | os.PathLike,
+    on_iteration: Callable[[int, float], None] | None = None,
+) -> tuple[torch.nn.Module | None, PoseFeaturizer, dict]:
+    """The fold's (prior, featurizer, info); fitted and cached unless already in the cache.
+
+    prior_cfg: {"name": ..., **options} or None (no prior: only the featurizer is built).
+    data_cfg:  {"window", "stride", "max_windows", "fps", "seed"}.
+    """
+    cache = Path(cache_dir)
+    cache.mkdir(parents=True, exist_ok=True)
+    key = prior_key(prior_cfg or {"name": "none"}, clips, data_cfg)
+    meta_path, prior_path = cache / f"{key}.json", cache / f"{key}.prior"
+    if meta_path.exists() and (prior_cfg is None or prior_path.exists()):
+        meta = json.loads(meta_path.read_text())
+        feat = PoseFeaturizer.from_state_dict(meta["featurizer"])
+        prior = load_prior(prior_path) if prior_cfg is not None else None
+        return prior, feat, {**meta["info"], "cached": True, "key": key}
+
+    motions = load_motions(clips)
+    feat = PoseFeaturizer.fit(motions)
+    info: dict = {
+        "train_clips": len(clips),
+        "train_frames": int(sum(m.num_frames for m in motions)),
+    }
+    prior = None
+    if prior_cfg is not None:
+        X = training_windows(
+            motions,
+            feat,
+            data_cfg["window"],
+            data_cfg["stride"],
+            data_cfg.get("max_windows"),
+            data_cfg.get("seed", 0),
+        )
+        options = {k: v for k, v in prior_cfg.items() if k != "name"}
+        t0 = time.perf_counter()
+        prior = build_prior(prior_cfg["name"], **options).fit(X, on_iteration=on_iteration)
+        info.update(
+            fit_seconds=time.perf_counter() - t0,
+            train_windows=int(X.shape[0]),
+            dim=int(X.shape[1]),
+            train_loglik=float(prior.history[-1]) if prior.history else None,
+            n_iter=int(getattr(prior, "n_iter_", len(prior.history))),
+        )
+        tmp = prior_path.with_suffix(f".tmp{os.getpid()}")
+        prior.save(tmp)
+        os.replace(tmp, prior_path)
+    meta = {"featurizer": feat.state_dict(), "info": info, "prior": prior_cfg, "data": data_cfg}
+    tmp = meta_path.with_suffix(f".tmp{os.getpid()}")
+    tmp.write_text(json.dumps(meta))
+    os.replace(tmp, meta_path)
+    return prior, feat, {**info, "cached": False, "key": key}

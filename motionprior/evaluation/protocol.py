@@ -1,0 +1,78 @@
+"""Databases and folds: which clips train the prior and which are reconstructed.
+
+`self`  database: clips of the test clip's category only (walking, jumping, punching, golf).
+`whole` database: every clip of the catalog, of every category (the paper's 1.1M poses).
+In both, the held-out clips are never in the training set. Folds are over the clips of the
+category: `folds="loo"` is the paper's leave-one-out, an integer k gives k-fold (faster).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from motionprior.catalog import Catalog, Clip
+
+PAPER_CATEGORIES = ("walking", "jumping", "punching", "golf")
+
+
+@dataclass(frozen=True)
+class Split:
+    fold: int
+    test: tuple[Clip, ...]
+    train: tuple[Clip, ...]
+
+
+def test_clips(catalog: Catalog, category: str, max_clips: int | None, seed: int) -> list[Clip]:
+    """The clips of `category` to reconstruct: all, or `max_clips` of them spread over rigs."""
+    clips = catalog.select(category=category).clips
+    if not clips:
+        raise ValueError(f"no clips of category {category!r} in the catalog at {catalog.root}")
+    if max_clips is None or max_clips >= len(clips):
+        return clips
+    rng = np.random.default_rng(seed)
+    by_rig: dict[str, list[Clip]] = {}
+    for c in clips:
+        by_rig.setdefault(c.skeleton, []).append(c)
+    for group in by_rig.values():
+        rng.shuffle(group)
+    picked: list[Clip] = []
+    while len(picked) < max_clips:  # round robin over rigs, so small rigs are represented
+        for group in by_rig.values():
+            if group and len(picked) < max_clips:
+                picked.append(group.pop())
+    order = {c.key: i for i, c in enumerate(clips)}
+    return sorted(picked, key=lambda c: order[c.key])
+
+
+def make_splits(
+    catalog: Catalog,
+    category: str,
+    db: str,
+    folds: int | str = 5,
+    max_test_clips: int | None = None,
+    seed: int = 0,
+) -> list[Split]:
+    """Train/test splits for one category and database."""
+    if db not in ("self", "whole"):
+        raise ValueError(f"data.db must be 'self' or 'whole', got {db!r}")
+    tests = test_clips(catalog, category, max_test_clips, seed)
+    if folds == "loo":
+        groups = [[c] for c in tests]
+    else:
+        k = int(folds)
+        if not 1 <= k:
+            raise ValueError(f"eval.folds must be 'loo' or a positive int, got {folds!r}")
+        k = min(k, len(tests))
+        order = np.random.default_rng(seed).permutation(len(tests))
+        groups = [[tests[i] for i in sorted(order[f::k])] for f in range(k)]
+    pool = catalog.select(category=category).clips if db == "self" else catalog.clips
+    splits = []
+    for f, group in enumerate(groups):
+        held = {c.key for c in group}
+        train = tuple(c for c in pool if c.key not in held)
+        if not train:
+            raise ValueError(f"fold {f} of {category}/{db} leaves no training clips")
+        splits.append(Split(f, tuple(group), train))
+    return splits

@@ -1,0 +1,122 @@
+"""Tables 2 and 3 in the paper's layout, from the metrics.json files of a sweep.
+
+Rows: prior x database (Self db, Whole db); columns: the four categories. Table 2 is the error
+with the full18 markerset, Table 3 with sparse6, and Table 3b the ratio e_sparse6 / e_full18.
+The paper's eq. 17 (e_final = 1 - e / e_initial x 100) is garbled: as printed it gives neither
+the percentages of its Table 3 nor a meaningful ratio, so we report the plain ratio instead.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+from motionprior.evaluation.protocol import PAPER_CATEGORIES
+
+PRIOR_ORDER = ["fa", "ppca", "ksubspaces", "isotropic", "diag", "full", "none"]
+PRIOR_NAMES = {
+    "fa": "Factor Analysis",
+    "ppca": "Principal Component Analysis (PPCA)",
+    "ksubspaces": "k-subspaces",
+    "isotropic": "Isotropic",
+    "diag": "Diagonal (extra)",
+    "full": "Full covariance (extra)",
+    "none": "No prior / IK (extra)",
+}
+DBS = [("self", "Self db"), ("whole", "Whole db")]
+
+
+def collect(sweep_dir: str | Path) -> list[dict]:
+    """Every finished job (a metrics.json) under `sweep_dir`."""
+    out = []
+    for path in sorted(Path(sweep_dir).rglob("metrics.json")):
+        m = json.loads(path.read_text())
+        out.append({**m["job"], "metrics": m, "dir": str(path.parent)})
+    return out
+
+
+def grid(jobs: list[dict], markerset: str, metric: str = "err_deg") -> dict:
+    """{(prior, db, category): value} for one markerset (the last job wins on duplicates)."""
+    return {
+        (j["prior"], j["db"], j["category"]): j["metrics"][metric]
+        for j in jobs
+        if j["markerset"] == markerset
+    }
+
+
+def _rows(cells: dict, fmt: str) -> list[list[str]]:
+    priors = [p for p in PRIOR_ORDER if any(k[0] == p for k in cells)]
+    rows = []
+    for p in priors:
+        for db, label in DBS:
+            vals = [cells.get((p, db, c)) for c in PAPER_CATEGORIES]
+            rows.append(
+                [PRIOR_NAMES[p], label] + ["—" if v is None else fmt.format(v) for v in vals]
+            )
+    return rows
+
+
+def markdown(title: str, rows: list[list[str]]) -> str:
+    head = ["Prior", "Database", *[c.capitalize() for c in PAPER_CATEGORIES]]
+    lines = [f"**{title}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * 2 + "---:|" * 4]
+    last = None
+    for r in rows:
+        name = r[0] if r[0] != last else ""
+        last = r[0]
+        lines.append("| " + " | ".join([name, *r[1:]]) + " |")
+    return "\n".join(lines)
+
+
+def to_csv(rows: list[list[str]]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["prior", "db", *PAPER_CATEGORIES])
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def tables(
+    jobs: list[dict], which: str = "3", metric: str = "err_deg"
+) -> dict[str, tuple[str, str]]:
+    """name -> (markdown, csv) for Table 2 (full18), Table 3 (sparse6) and the ratio."""
+    unit = {"err_deg": "degrees per joint angle per frame", "err_cm": "cm per joint per frame"}.get(
+        metric, metric
+    )
+    full, sparse = grid(jobs, "full18", metric), grid(jobs, "sparse6", metric)
+    out = {}
+    if which in ("2", "3"):
+        rows = _rows(full, "{:.2f}")
+        out["table2"] = (
+            markdown(f"Table 2: reconstruction error with full18 markers ({unit})", rows),
+            to_csv(rows),
+        )
+    if which == "3":
+        rows = _rows(sparse, "{:.2f}")
+        out["table3"] = (
+            markdown(f"Table 3: reconstruction error with sparse6 markers ({unit})", rows),
+            to_csv(rows),
+        )
+        ratio = {k: v / full[k] for k, v in sparse.items() if full.get(k)}
+        rows = _rows(ratio, "{:.2f}")
+        out["table3_ratio"] = (
+            markdown(
+                "Table 3b: e_sparse6 / e_full18 (the paper's eq. 17, garbled in print, as a ratio)",
+                rows,
+            ),
+            to_csv(rows),
+        )
+    return out
+
+
+def missing_cells(jobs: list[dict], markersets: list[str], priors: list[str]) -> list[tuple]:
+    have = {(j["prior"], j["db"], j["category"], j["markerset"]) for j in jobs}
+    return [
+        (p, db, c, ms)
+        for ms in markersets
+        for p in priors
+        for db, _ in DBS
+        for c in PAPER_CATEGORIES
+        if (p, db, c, ms) not in have
+    ]

@@ -1,0 +1,299 @@
+"""MAP reconstruction of full-body motion from markers (paper sec. 4.2).
+
+For every frame t, with the m previously reconstructed poses fixed:
+
+    q_t* = argmin_q  E_lik(q) + E_prior(q)
+    E_lik   = sum_markers w (|p_j(q) - c_j|^2 / 2 sigma_p^2 + |log(R_c,j^T R_j(q))|^2 / 2 sigma_r^2)
+    E_prior = -log p([x(q), x_{t-1}, ..., x_{t-m}])
+
+q = [root position (3), root rotation vector (3), rotation vector of every moving joint].
+Many sequences are solved together: the per-frame problems of a batch are independent, and the
+default solver (`motionprior.optim.batched_lbfgs`) gives each exactly what torch.optim.LBFGS
+would give it alone. Missing markers (NaN) drop out of E_lik. `prior=None` is plain IK.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import roma
+import torch
+from torch import nn
+
+from motionprior.features import PoseFeaturizer
+from motionprior.kinematics import ForwardKinematics
+from motionprior.markers import Markerset
+from motionprior.rotations import split_heading
+from motionprior.skeleton import Skeleton
+
+
+@dataclass
+class ReconConfig:
+    """Solver settings (conf/recon/*.yaml)."""
+
+    sigma_p: float = 0.01  # marker position noise, metres
+    sigma_r: float = 0.1  # marker orientation noise, radians
+    window: int = 1  # m: previous poses in the prior's window
+    prior_weight: float = 1.0
+    use_orientation: bool = True
+    solver: str = "batched"  # batched | summed | each  (see motionprior.optim)
+    max_iter: int = 20
+    first_max_iter: int = 200  # the first frame starts cold
+    history_size: int = 10
+    tolerance_grad: float = 1e-5
+    tolerance_change: float = 1e-9
+    extrapolate: bool = True  # warm start at q_{t-1} + (q_{t-1} - q_{t-2})
+    dtype: str = "float64"
+    device: str = "cpu"
+
+
+@dataclass
+class Sequences:
+    """A batch of B marker sequences on B canonical skeletons (padded to T frames).
+
+    positions: (B, T, M, 3) metres, NaN where a marker is missing.
+    rotations: (B, T, M, 3, 3) or None (position-only markers).
+    lengths:   (B,) true number of frames of each sequence.
+    """
+
+    skeletons: list[Skeleton]
+    positions: torch.Tensor
+    rotations: torch.Tensor | None
+    lengths: torch.Tensor
+    names: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Reconstruction:
+    """Per sequence b: local_rotations (B, T, J, 3, 3), root_positions (B, T, 3), pose (B, T, D)."""
+
+    local_rotations: torch.Tensor
+    root_positions: torch.Tensor
+    pose: torch.Tensor
+    lengths: torch.Tensor
+    iterations: torch.Tensor  # (B, T) solver iterations per frame
+    energy: torch.Tensor  # (B, T) final energy per frame
+
+
+class FrameEnergy(nn.Module):
+    """E_lik + E_prior for one frame of B sequences: (B, n_q) unknowns -> (B,) energies."""
+
+    def __init__(self, reconstructor: Reconstructor, seq: Sequences):
+        super().__init__()
+        r = reconstructor
+        self.r = r
+        dt = r.dtype
+        self.offsets = torch.stack(
+            [torch.as_tensor(s.offsets, dtype=dt) for s in seq.skeletons]
+        ).to(r.device)  # (B, J, 3): bone lengths differ per subject
+        self.moving = torch.as_tensor(r.featurizer.moving, device=r.device)
+        self.fixed = torch.as_tensor(r.featurizer.fixed, dtype=dt, device=r.device)
+
+    def rotations(self, q: torch.Tensor) -> torch.Tensor:
+        """(B, n_q) -> local rotations (B, J, 3, 3)."""
+        B = q.shape[0]
+        rots = roma.rotvec_to_rotmat(q[:, 3:].reshape(B, -1, 3))  # root + moving joints
+        out = self.fixed.expand(B, *self.fixed.shape)
+        index = torch.cat([self.moving.new_zeros(1), self.moving])
+        return out.index_copy(1, index, rots)
+
+    def pose(self, q: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
+        """(B, D) pose vectors: root tilt (heading removed) and the moving joints' rotvecs."""
+        _, tilt = split_heading(local[:, 0])
+        return torch.cat([roma.rotmat_to_rotvec(tilt), q[:, 6:]], dim=1)
+
+    def forward(
+        self,
+        q: torch.Tensor,
+        c_pos: torch.Tensor,
+        c_rot: torch.Tensor | None,
+        weight: torch.Tensor,
+        history: torch.Tensor,
+        prior: nn.Module | None,
+    ) -> torch.Tensor:
+        r = self.r
+        local = self.rotations(q)
+        pos, rot = r.fk(q[:, :3], local, self.offsets)
+        mp, mr = r.marker_layer(pos, rot)
+        e = (weight * (mp - c_pos).square().sum(-1)).sum(-1) / (2 * r.config.sigma_p**2)
+        if c_rot is not None and r.config.use_orientation:
+            dev = roma.rotmat_to_rotvec(c_rot.transpose(-1, -2) @ mr)
+            e = e + (weight * dev.square().sum(-1)).sum(-1) / (2 * r.config.sigma_r**2)
+        if prior is not None:
+            window = torch.cat([self.pose(q, local), history], dim=1)
+            e = e - r.config.prior_weight * prior.log_prob(window)
+        return e
+
+
+class Reconstructor:
+    """Reconstruct canonical-body motions from marker sequences with a prior over pose windows.
+
+    featurizer: which joints move (the unknowns) and what the rest are fixed to.
+    prior:      a fitted prior over windows of (window + 1) * featurizer.dim values, or None.
+    markerset:  the markers the input gives (resolved on the canonical skeleton).
+    """
+
+    def __init__(
+        self,
+        featurizer: PoseFeaturizer,
+        prior: nn.Module | None,
+        markerset: Markerset,
+        skeleton: Skeleton,
+        config: ReconConfig | None = None,
+    ):
+        self.config = config or ReconConfig()
+        self.featurizer = featurizer
+        self.markerset = markerset
+        self.dtype = getattr(torch, self.config.dtype)
+        self.device = torch.device(self.config.device)
+        self.fk = ForwardKinematics(skeleton).to(self.device)
+        self.marker_layer = markerset.resolve(skeleton).to(self.device)
+        D = featurizer.dim
+        m = self.config.window
+        self.priors: list[nn.Module | None] = [None] * (m + 1)
+        if prior is not None:
+            prior = prior.to(self.device)
+            n = getattr(prior, "n_features", None)
+            if n is not None and n != (m + 1) * D:
+                raise ValueError(
+                    f"prior is over {n} values; windows of {m + 1} poses of {D} need {(m + 1) * D}"
+                )
+            # exact marginals for the first frames, whose older poses do not exist yet
+            self.priors = [prior.marginal(list(range((k + 1) * D))) for k in range(m)] + [prior]
+        self.prior = prior
+        self.n_q = 6 + 3 * len(featurizer.moving)
+
+    # -- initial guess -------------------------------------------------------------------------
+    def initial_q(self, seq: Sequences) -> torch.Tensor:
+        """(B, n_q): root at the pelvis marker (or the markers' centroid), facing as the pelvis
+        marker does, joints at the prior's most likely component mean (zero without a prior)."""
+        B = seq.positions.shape[0]
+        q = torch.zeros(B, self.n_q, dtype=self.dtype, device=self.device)
+        pos0 = seq.positions[:, 0].to(self.dtype)
+        names = self.markerset.names
+        if "pelvis" in names:
+            root = pos0[:, names.index("pelvis")]
+        else:
+            root = torch.nanmean(pos0, dim=1)
+        q[:, :3] = torch.nan_to_num(root)
+        if seq.rotations is not None and "pelvis" in names:
+            rot = seq.rotations[:, 0, names.index("pelvis")].to(self.dtype)
+            ok = torch.isfinite(rot).flatten(1).all(1)
+            q[ok, 3:6] = roma.rotmat_to_rotvec(rot[ok])
+        if self.prior is not None:
+            mean = self.prior.means[torch.argmax(self.prior.weights)][: self.featurizer.dim]
+            q[:, 6:] = mean[3:].to(self.dtype)
+        return q
+
+    # -- the solve ----------------------------------------------------------------------------
+    def reconstruct(self, seq: Sequences) -> Reconstruction:
+        cfg = self.config
+        B, T, M = seq.positions.shape[:3]
+        D, m = self.featurizer.dim, cfg.window
+        energy = FrameEnergy(self, seq)
+        c_pos_all = seq.positions.to(self.device, self.dtype)
+        missing = ~torch.isfinite(c_pos_all).all(-1)
+        c_rot_all = None
+        if seq.rotations is not None:
+            c_rot_all = seq.rotations.to(self.device, self.dtype)
+            missing |= ~torch.isfinite(c_rot_all).flatten(-2).all(-1)
+            c_rot_all = torch.where(
+                missing[..., None, None], torch.eye(3, dtype=self.dtype), c_rot_all
+            )
+        weight_all = (~missing).to(self.dtype)
+        c_pos_all = torch.nan_to_num(c_pos_all)
+
+        q_out = torch.zeros(B, T, self.n_q, dtype=self.dtype, device=self.device)
+        pose_out = torch.zeros(B, T, D, dtype=self.dtype, device=self.device)
+        iters = torch.zeros(B, T, dtype=torch.long)
+        e_out = torch.zeros(B, T, dtype=self.dtype)
+        q = self.initial_q(seq)
+        q_prev = None
+        for t in range(T):
+            k = min(t, m)  # poses of history available
+            history = pose_out[:, t - k : t].flip(1).reshape(B, k * D) if k else pose_out[:, :0, 0]
+            prior = self.priors[k] if self.prior is not None else None
+            c_pos, weight = c_pos_all[:, t], weight_all[:, t]
+            c_rot = None if c_rot_all is None else c_rot_all[:, t]
+
+            def objective(x, c_pos=c_pos, c_rot=c_rot, weight=weight, history=history, prior=prior):
+                return energy(x, c_pos, c_rot, weight, history, prior)
+
+            if t > 0:
+                q = q_out[:, t - 1].clone()
+                if cfg.extrapolate and q_prev is not None:
+                    q = q + (q_out[:, t - 1] - q_prev)
+                q_prev = q_out[:, t - 1]
+            res = _solve(
+                cfg.solver,
+                objective,
+                q,
+                max_iter=cfg.first_max_iter if t == 0 else cfg.max_iter,
+                history_size=cfg.history_size,
+                tolerance_grad=cfg.tolerance_grad,
+                tolerance_change=cfg.tolerance_change,
+            )
+            q_t = _wrap_rotvecs(res.x.detach())
+            q_out[:, t] = q_t
+            with torch.no_grad():
+                local = energy.rotations(q_t)
+                pose_out[:, t] = energy.pose(q_t, local)
+            iters[:, t] = res.n_iter.cpu()
+            e_out[:, t] = res.f.detach().cpu()
+        with torch.no_grad():
+            local = energy.rotations(q_out.reshape(B * T, -1)).reshape(B, T, -1, 3, 3)
+        return Reconstruction(local, q_out[..., :3], pose_out, seq.lengths, iters, e_out)
+
+
+def _solve(solver: str, objective, x0: torch.Tensor, **kw):
+    """Run one of the L-BFGS variants of motionprior.optim on the frame's B problems."""
+    from motionprior import optim
+
+    solvers = {
+        "batched": optim.batched_lbfgs,
+        "summed": optim.lbfgs_summed,
+        "each": optim.lbfgs_each,
+    }
+    if solver not in solvers:
+        raise ValueError(f"unknown solver {solver!r}; use one of {sorted(solvers)}")
+    return solvers[solver](objective, x0, **kw)
+
+
+def _wrap_rotvecs(q: torch.Tensor) -> torch.Tensor:
+    """Keep each rotation vector of q within |theta| <= pi (same rotation, the prior's range)."""
+    B = q.shape[0]
+    rv = q[:, 3:].reshape(B, -1, 3)
+    angle = rv.norm(dim=-1, keepdim=True)
+    over = angle > math.pi
+    if over.any():
+        wrapped = rv * (1 - 2 * math.pi / angle.clamp_min(1e-12))
+        rv = torch.where(over, wrapped, rv)
+        q = torch.cat([q[:, :3], rv.reshape(B, -1)], dim=1)
+    return q
+
+
+def sequences_from_markers(
+    skeletons: list[Skeleton],
+    positions: list[np.ndarray],
+    rotations: list[np.ndarray] | None,
+    names: list[str] | None = None,
+) -> Sequences:
+    """Pad per-sequence marker arrays ((T_b, M, 3), (T_b, M, 3, 3)) into one Sequences batch."""
+    B = len(positions)
+    T = max(p.shape[0] for p in positions)
+    M = positions[0].shape[1]
+    pos = torch.full((B, T, M, 3), float("nan"), dtype=torch.float64)
+    rot = (
+        None
+        if rotations is None
+        else torch.full((B, T, M, 3, 3), float("nan"), dtype=torch.float64)
+    )
+    for b in range(B):
+        n = positions[b].shape[0]
+        pos[b, :n] = torch.as_tensor(positions[b])
+        if rot is not None:
+            rot[b, :n] = torch.as_tensor(rotations[b])
+    lengths = torch.as_tensor([p.shape[0] for p in positions])
+    return Sequences(list(skeletons), pos, rot, lengths, list(names or []))
