@@ -9,7 +9,8 @@ noise_deg: 0.0
 dropout: 0.0           # fraction of marker samples missing
 burst_frames: 1        # ... in bursts of this many frames
 seed: 0
-figures: true
+figures: true          # per-joint bars, error over time, worst frame, in TensorBoard
+video: false           # also one reference-vs-reconstruction animation per fold
 save_bvh: false
 progress: true
 force: false           # rerun even if metrics.json exists

@@ -128,7 +128,7 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
         "dropout": cfg.eval.dropout,
     }
     module = ReconstructionEvaluator(
-        reconstructors, list(canonical.JOINTS), moving, hparams, cfg.eval.figures
+        reconstructors, list(canonical.JOINTS), moving, hparams, cfg.eval.figures, cfg.eval.video
     )
     loader = DataLoader(
         TestSequences(items),

@@ -73,6 +73,7 @@ class ReconstructionEvaluator(L.LightningModule):
         summary_joints: list[int],
         hparams: dict,
         figures: bool = True,
+        video: bool = False,
     ):
         super().__init__()
         self.reconstructors = reconstructors
@@ -80,6 +81,7 @@ class ReconstructionEvaluator(L.LightningModule):
         self.summary_joints = summary_joints
         self.run_hparams = hparams
         self.figures = figures
+        self.video = video
         self.errors: list[SequenceErrors] = []
         self.results: list[tuple[TestItem, np.ndarray, np.ndarray]] = []
         self.summary: dict = {}
@@ -116,6 +118,7 @@ class ReconstructionEvaluator(L.LightningModule):
     def on_test_epoch_end(self) -> None:
         s = summarize(self.errors, self.summary_joints, self.joint_names)
         s["solver_fps"] = self.solver_stats["frames"] / max(self.solver_stats["seconds"], 1e-9)
+        s["job_label"] = f"{self.run_hparams.get('prior')} / {self.run_hparams.get('db')} db"
         s["solver_iterations_per_frame"] = self.solver_stats["iterations"] / max(
             self.solver_stats["frames"], 1
         )
@@ -139,5 +142,5 @@ class ReconstructionEvaluator(L.LightningModule):
         if self.figures:
             from motionprior.evaluation.figures import log_figures
 
-            log_figures(tb, self)
+            log_figures(tb, self, video=self.video)
         tb.flush()
