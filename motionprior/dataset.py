@@ -12,13 +12,14 @@ import hashlib
 import json
 import os
 from collections.abc import Sequence
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 from tqdm.auto import tqdm
 
-from motionprior import __version__, canonical
+from motionprior import canonical
 from motionprior.catalog import Catalog, Clip
 from motionprior.motion import Motion
 from motionprior.rigs import rig_dir
@@ -31,12 +32,35 @@ def _rig_hash(name: str) -> str:
     return hashlib.sha1((rig_dir() / f"{name}.yaml").read_bytes()).hexdigest()[:12]
 
 
+@lru_cache(maxsize=1)
+def _code_hash() -> str:
+    """Hash of the source of every module a canonical motion depends on: editing the
+    retargeting or a reader invalidates the cache by itself."""
+    import motionprior
+
+    root = Path(motionprior.__file__).parent
+    files = ["canonical.py", "retarget.py", "rigs.py", "catalog.py", "motion.py", "skeleton.py"]
+    files += sorted(p.name for p in (root / "io").glob("*.py"))
+    h = hashlib.sha1()
+    for name in files:
+        path = root / name if (root / name).exists() else root / "io" / name
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
 def clip_cache_key(catalog: Catalog, clip: Clip, fps: float | None) -> str:
     """Content hash of everything the canonical motion depends on."""
     path = catalog.root / clip.path
     st = path.stat()
     content = getattr(clip, "sha256", "") or f"{st.st_size}:{st.st_mtime_ns}"
-    parts = [clip.path, content, str(fps), _rig_hash(clip.skeleton), __version__, str(CACHE_FORMAT)]
+    parts = [
+        clip.path,
+        content,
+        str(fps),
+        _rig_hash(clip.skeleton),
+        _code_hash(),
+        str(CACHE_FORMAT),
+    ]
     if clip.asf:
         asf = catalog.root / clip.asf
         parts.append(f"{asf.stat().st_size}:{asf.stat().st_mtime_ns}")

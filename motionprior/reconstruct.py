@@ -15,6 +15,7 @@ would give it alone. Missing markers (NaN) drop out of E_lik. `prior=None` is pl
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,7 +26,7 @@ from torch import nn
 from motionprior.features import PoseFeaturizer
 from motionprior.kinematics import ForwardKinematics
 from motionprior.markers import Markerset
-from motionprior.rotations import split_heading
+from motionprior.rotations import so3_log, split_heading
 from motionprior.skeleton import Skeleton
 
 
@@ -75,6 +76,7 @@ class Reconstruction:
     lengths: torch.Tensor
     iterations: torch.Tensor  # (B, T) solver iterations per frame
     energy: torch.Tensor  # (B, T) final energy per frame
+    frame_seconds: np.ndarray  # (T,) wall time of each frame's solve (all B sequences)
 
 
 class FrameEnergy(nn.Module):
@@ -102,7 +104,7 @@ class FrameEnergy(nn.Module):
     def pose(self, q: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
         """(B, D) pose vectors: root tilt (heading removed) and the moving joints' rotvecs."""
         _, tilt = split_heading(local[:, 0])
-        return torch.cat([roma.rotmat_to_rotvec(tilt), q[:, 6:]], dim=1)
+        return torch.cat([so3_log(tilt), q[:, 6:]], dim=1)
 
     def forward(
         self,
@@ -119,7 +121,7 @@ class FrameEnergy(nn.Module):
         mp, mr = r.marker_layer(pos, rot)
         e = (weight * (mp - c_pos).square().sum(-1)).sum(-1) / (2 * r.config.sigma_p**2)
         if c_rot is not None and r.config.use_orientation:
-            dev = roma.rotmat_to_rotvec(c_rot.transpose(-1, -2) @ mr)
+            dev = so3_log(c_rot.transpose(-1, -2) @ mr)
             e = e + (weight * dev.square().sum(-1)).sum(-1) / (2 * r.config.sigma_r**2)
         if prior is not None:
             window = torch.cat([self.pose(q, local), history], dim=1)
@@ -211,7 +213,9 @@ class Reconstructor:
         e_out = torch.zeros(B, T, dtype=self.dtype)
         q = self.initial_q(seq)
         q_prev = None
+        seconds = np.zeros(T)
         for t in range(T):
+            t0 = time.perf_counter()
             k = min(t, m)  # poses of history available
             history = pose_out[:, t - k : t].flip(1).reshape(B, k * D) if k else pose_out[:, :0, 0]
             prior = self.priors[k] if self.prior is not None else None
@@ -242,9 +246,10 @@ class Reconstructor:
                 pose_out[:, t] = energy.pose(q_t, local)
             iters[:, t] = res.n_iter.cpu()
             e_out[:, t] = res.f.detach().cpu()
+            seconds[t] = time.perf_counter() - t0
         with torch.no_grad():
             local = energy.rotations(q_out.reshape(B * T, -1)).reshape(B, T, -1, 3, 3)
-        return Reconstruction(local, q_out[..., :3], pose_out, seq.lengths, iters, e_out)
+        return Reconstruction(local, q_out[..., :3], pose_out, seq.lengths, iters, e_out, seconds)
 
 
 def _solve(solver: str, objective, x0: torch.Tensor, **kw):
@@ -258,6 +263,8 @@ def _solve(solver: str, objective, x0: torch.Tensor, **kw):
     }
     if solver not in solvers:
         raise ValueError(f"unknown solver {solver!r}; use one of {sorted(solvers)}")
+    if solver == "batched" and x0.shape[0] == 1:
+        solver = "each"  # one problem: torch.optim.LBFGS itself, same iterates, less bookkeeping
     return solvers[solver](objective, x0, **kw)
 
 

@@ -135,7 +135,7 @@ def build_tpose(rig: Rig, skeleton: Skeleton) -> TPose:
         there = canonical_point(canonical.JOINTS[p]) if p >= 0 else None
         if here is not None and there is not None:
             offsets[i] = swing[canonical.JOINTS[p]] @ (here - there)
-    for c, spec in rig.joints.items():  # static joints placed midway between parent and child
+    for c, spec in rig.joints.items():  # joints the rig lacks between its parent and child
         if not (isinstance(spec, dict) and "between" in spec):
             continue
         a, b = spec["between"]
@@ -144,7 +144,10 @@ def build_tpose(rig: Rig, skeleton: Skeleton) -> TPose:
             raise ValueError(
                 f"rig {rig.name}: 'between' joint {c} must sit between parent and child"
             )
-        offsets[i] = offsets[ib] = 0.5 * swing[a] @ (canonical_point(b) - canonical_point(a))
+        # placed at the child (zero-length second segment): it takes half of the bend (see
+        # to_canonical) and the child still sits exactly where the rig puts it
+        offsets[i] = swing[a] @ (canonical_point(b) - canonical_point(a))
+        offsets[ib] = 0.0
     ends = {}
     for c in canonical.END_JOINTS:
         spec, i = rig.ends.get(c), canonical.INDEX[c]
@@ -176,6 +179,14 @@ def to_canonical(motion: Motion, rig: Rig | None = None, tpose: TPose | None = N
             glob[:, i] = w @ rot[:, tpose.native_index[c]] @ tpose.native_global[i].T @ w.T
         else:
             glob[:, i] = glob[:, canonical.PARENTS[i]]
+    for c, spec in tpose.rig.joints.items():
+        # A joint the rig lacks between two it has (Bandai's and Boxing's middle spine) takes
+        # half of the bend between them, as a real spine spreads it over its joints; it sits at
+        # the child's position, so positions are the rig's own.
+        if isinstance(spec, dict) and "between" in spec:
+            ia, ib = canonical.INDEX[spec["between"][0]], canonical.INDEX[spec["between"][1]]
+            bend = Rotation.from_matrix(np.swapaxes(glob[:, ia], -1, -2) @ glob[:, ib]).as_rotvec()
+            glob[:, canonical.INDEX[c]] = glob[:, ia] @ Rotation.from_rotvec(0.5 * bend).as_matrix()
     parents = np.array(canonical.PARENTS)
     local = glob.copy()
     local[:, 1:] = np.swapaxes(glob[:, parents[1:]], -1, -2) @ glob[:, 1:]

@@ -20,8 +20,9 @@ class Rig:
     """How one family of skeletons maps onto the canonical body.
 
     joints: canonical joint -> native joint name (the canonical joint takes that joint's global
-            orientation), or {"between": [a, b]} (placed midway between canonical joints a and
-            b, never rotates) or {"at": "Native:end"} (placed at a native point, never rotates).
+            orientation), or {"between": [a, b]} (a joint the rig lacks between canonical joints
+            a and b: placed at b, it takes half of the bend from a to b), or {"at": "N:end"}
+            (placed at a native point, never rotates).
     ends:   canonical end joint -> native point ("Joint" or "Joint:end") or {"extend": f}.
     rest:   "bind" (rotations all zero) or "pose" (`rest_pose`: native joint -> rotation vector
             in radians, e.g. a T-pose or standing frame taken from the rig's own data).

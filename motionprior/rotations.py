@@ -64,3 +64,23 @@ def split_heading(root_rotation: torch.Tensor) -> tuple[torch.Tensor, torch.Tens
     heading = torch.atan2(fwd[..., 0], fwd[..., 2])
     tilt = heading_rotation(-heading) @ root_rotation
     return heading, tilt
+
+
+def so3_log(r: torch.Tensor) -> torch.Tensor:
+    """(..., 3) rotation vectors of rotation matrices (..., 3, 3), differentiable everywhere but
+    at pi (fine for pose errors and tilts, which stay well below it).
+
+    theta = atan2(|v|, (tr - 1) / 2) with v = vee(R - R^T) / 2 = sin(theta) axis, so
+    log R = v * theta / sin(theta); the factor uses its Taylor series near 0. About a third of
+    the operations of a quaternion round trip, which matters inside the per-frame solver.
+    """
+    v = 0.5 * torch.stack(
+        [r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]],
+        dim=-1,
+    )
+    c = 0.5 * (r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2] - 1.0)
+    s2 = (v * v).sum(-1)
+    small = s2 < 1e-12
+    s = torch.sqrt(torch.where(small, torch.ones_like(s2), s2))
+    factor = torch.where(small, 1.0 + s2 / 6.0, torch.atan2(s, c) / s)
+    return v * factor.unsqueeze(-1)

@@ -49,13 +49,22 @@ def test_heading_is_not_in_the_pose(walks):
     assert torch.allclose(dh, torch.full_like(dh, np.pi / 2), atol=1e-9)
 
 
-def test_non_moving_joints_are_masked(walks):
-    bandai = [m for m in walks if m.name.startswith("Bandai")]
-    f = PoseFeaturizer.fit(bandai)
-    assert canonical.INDEX["spine1"] not in f.moving  # Bandai has no joint there
-    f_all = PoseFeaturizer.fit(walks)
-    assert canonical.INDEX["spine1"] in f_all.moving  # CMU moves it
-    assert f_all.dim == 3 * (1 + len(f_all.moving))
+def test_non_moving_joints_are_masked(walks, data_dir):
+    """Neuron's rig has no toe joint: its canonical toes never move and are left out."""
+    cat = Catalog.read(data_dir)
+    golf = [cat.load(c, fps=60) for c in cat.select(skeleton="neuron-bvh-59").clips[:2]]
+    f = PoseFeaturizer.fit(golf)
+    toes = {canonical.INDEX["l_toe"], canonical.INDEX["r_toe"]}
+    assert not toes & set(f.moving)
+    assert f.dim == 3 * (1 + len(f.moving)) == 3 * 20
+    f_all = PoseFeaturizer.fit(walks + golf)
+    assert toes <= set(f_all.moving)  # CMU and Bandai move them
+    x = f.from_motion(golf[0]).pose
+    assert np.allclose(
+        f.to_motion(f.from_motion(golf[0]), golf[0].skeleton, 60).local_rotations,
+        golf[0].local_rotations,
+    )
+    assert x.shape[1] == f.dim
 
 
 def test_windows_stack_previous_poses():

@@ -17,7 +17,7 @@ joints:
   r_ankle: Foot_R
   r_toe: Toes_R
   spine: Spine
-  spine1:
+  spine1:                 # no native joint: takes half of the spine-chest bend
     between: [spine, spine2]
   spine2: Chest
   neck: Neck

@@ -15,7 +15,7 @@ joints:
   r_ankle: RightAnkle
   r_toe: RightToes
   spine: Ab
-  spine1: {between: [spine, spine2]}   # no native joint: placed midway, never rotates
+  spine1: {between: [spine, spine2]}   # no native joint: takes half of the spine-chest bend
   spine2: Chest
   neck: Neck
   head: Head
