@@ -1,4 +1,4 @@
-"""`python -m bench [name ...]`: run every bench/bench_*.py (or the named ones) and print figures."""
+"""`python -m bench [name ...]`: run every bench/bench_*.py (or the named ones)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,9 @@ from bench.common import machine
 
 
 def main(argv: list[str]) -> None:
-    names = sorted(m.name for m in pkgutil.iter_modules(bench.__path__) if m.name.startswith("bench_"))
+    names = sorted(
+        m.name for m in pkgutil.iter_modules(bench.__path__) if m.name.startswith("bench_")
+    )
     wanted = [n if n.startswith("bench_") else f"bench_{n}" for n in argv] or names
     print(f"machine: {machine()}")
     for name in wanted:

@@ -2,8 +2,8 @@
 
 Loading and retargeting the whole catalog takes about a minute; every evaluation job needs it,
 so each clip's canonical motion is cached on disk (rotation vectors, float64), keyed by the
-clip's content hash, the frame rate, the rig config and the library version. A cache file is
-written atomically; a stale or corrupt one is simply rebuilt.
+clip's content hash, the frame rate, the rig config and the source of the code that builds
+it. A cache file is written atomically; a stale or corrupt one is simply rebuilt.
 """
 
 from __future__ import annotations

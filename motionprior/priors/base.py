@@ -43,11 +43,21 @@ from motionprior.priors.validation import (
 
 F64 = torch.float64
 LOG_2PI = math.log(2.0 * math.pi)
-# Responsibilities under exp(-230) ~ 1e-100 are set to 0: they change no statistic in float64,
-# and left alone they underflow into denormals that slow every later multiply by 10-100x.
-LOG_RESP_FLOOR = -230.0
+LOG_RESP_FLOOR = -230.0  # see _normalize
 Stats = dict[str, torch.Tensor]
 Cache = dict[str, torch.Tensor]
+
+
+def _normalize(lp: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """logsumexp over components and the responsibilities of joint log-probs lp (n, K), with a
+    single exp. Terms more than 230 nats under the row maximum are exactly 0 (they change
+    nothing in float64); left in, they underflow into denormals that make exp and every later
+    multiply 10-100x slower."""
+    top = lp.amax(1, keepdim=True)
+    rel = lp - top
+    e = torch.exp(rel.clamp_min(LOG_RESP_FLOOR)).masked_fill_(rel < LOG_RESP_FLOOR, 0.0)
+    total = e.sum(1, keepdim=True)
+    return (top + total.log())[:, 0], e / total
 
 
 class _Worst:
@@ -119,6 +129,7 @@ class MixturePrior(nn.Module):
         self.history: list[float] = []
         self.converged_ = False
         self.n_iter_ = 0
+        self.train_loglik_: float | None = None  # mean log-likelihood of the training data
         self._cache: dict[tuple[torch.dtype, torch.device], Cache] = {}
 
     # ------------------------------------------------------------------ configuration / state
@@ -362,7 +373,10 @@ class MixturePrior(nn.Module):
 
         means_init: optional (K, D) starting means (skips k-means++); verbose: tqdm progress bar;
         on_iteration(it, value): called after every pass, it = 0 for the initial parameters, where
-        value is the mean log-likelihood (k-subspaces: its mean squared residual).
+        value is the mean log-likelihood (k-subspaces: its mean squared residual). Afterwards
+        `history` holds those values, `n_iter_` the EM iterations run, `converged_` whether the
+        relative change fell under tol, and `train_loglik_` the training mean log-likelihood of
+        the final parameters (for every family, k-subspaces included).
         """
         X = as_data(X)
         n, d = X.shape
@@ -399,7 +413,19 @@ class MixturePrior(nn.Module):
                 stacklevel=2,
             )
         self._finish(stats, n)
+        if self.maximize:
+            self.train_loglik_ = self.history[-1]
+        else:  # history is another objective: score the final density once
+            self.train_loglik_ = self._pass_loglik(X, chunk)
         return self
+
+    def _pass_loglik(self, X: torch.Tensor, chunk: int) -> float:
+        c = self._cached(F64, X.device)
+        total = torch.zeros((), dtype=F64, device=X.device)
+        for sl in chunks(X.shape[0], chunk):
+            lpk, _ = self._component_log_prob(X[sl].to(F64) - c["shift"], c)
+            total += torch.logsumexp(lpk + c["log_weights"], 1).sum()
+        return float(total) / X.shape[0]
 
     def _record(self, it: int, value: float, cb: Callable[[int, float], None] | None) -> None:
         if not math.isfinite(value):
@@ -455,10 +481,7 @@ class MixturePrior(nn.Module):
         for sl in chunks(X.shape[0], chunk):
             x = X[sl].to(F64) - c["shift"]
             lpk, extra = self._component_log_prob(x, c)
-            lp = lpk + c["log_weights"]
-            lse = torch.logsumexp(lp, 1)
-            logr = lp - lse[:, None]
-            resp = torch.exp(logr).masked_fill_(logr < LOG_RESP_FLOOR, 0.0)
+            lse, resp = _normalize(lpk + c["log_weights"])
             self._accumulate(stats, x, resp, extra, c)
             total += lse.sum()
             worst.update(-lse, sl.start)

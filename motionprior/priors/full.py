@@ -82,8 +82,15 @@ class FullPrior(MixturePrior):
         s["counts"] += resp.sum(0)
         s["s1"] += x.T @ resp
         for k, mu in enumerate(c["means_c"]):
-            xc = x - mu  # scatter about the current mean, corrected in the M-step (no cancellation)
-            s["scatter"][k] += (xc * resp[:, k : k + 1]).T @ xc
+            r = resp[:, k]
+            rows = r.nonzero()[:, 0]
+            if rows.numel() == 0:
+                continue
+            if rows.numel() < 0.5 * r.numel():  # responsibilities are mostly exact zeros: skip them
+                xc, r = x[rows] - mu, r[rows]
+            else:
+                xc = x - mu  # scatter about the current mean, corrected in the M-step
+            s["scatter"][k] += (xc * r[:, None]).T @ xc
 
     def _m_step(self, s: Stats, c: Cache, active: torch.Tensor) -> None:
         nk = s["counts"].clamp_min(1e-300)

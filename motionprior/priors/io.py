@@ -25,6 +25,7 @@ def save_prior(prior: MixturePrior, path: str | os.PathLike) -> None:
             "history": [float(v) for v in prior.history],
             "converged": bool(prior.converged_),
             "n_iter": int(prior.n_iter_),
+            "train_loglik": prior.train_loglik_,
         },
         os.fspath(path),
     )
@@ -40,4 +41,5 @@ def load_prior(path: str | os.PathLike, map_location: str | torch.device = "cpu"
     prior.history = list(obj["history"])
     prior.converged_ = obj["converged"]
     prior.n_iter_ = obj["n_iter"]
+    prior.train_loglik_ = obj.get("train_loglik")
     return prior

@@ -62,34 +62,39 @@ class LowRankMixture(MixturePrior):
         logdet_noise = d_x * noise.log() if self.iso_noise else noise.log().sum(1)
         logdet = logdet_noise + 2.0 * torch.diagonal(chol, dim1=-2, dim2=-1).log().sum(-1)
         out = {
-            "g_mu": torch.einsum("kd,kdj->kj", mt, g),
             "c_inv": c_inv,
             "m_inv": c_inv.transpose(1, 2) @ c_inv,
             "log_weights": self.weights_.log(),
         }
+        const = logdet + d_x * LOG_2PI
         if self.iso_noise:  # r^T r / s^2 = (x.x - 2 x.mu + mu.mu) / s^2
-            lin = mt.T
+            lin = (-2.0 * mt * pinv[:, None]).T
             out["pinv"] = pinv
-            out["const"] = logdet + d_x * LOG_2PI + (mt * mt).sum(1) * pinv
+            const = const + (mt * mt).sum(1) * pinv
         else:  # sum_j (x_j^2 - 2 x_j mu_j + mu_j^2) / psi_j
             lin = (-2.0 * mt * pinv).T
             out["prec_t"] = pinv.T.contiguous()
-            out["const"] = logdet + d_x * LOG_2PI + (mt * mt * pinv).sum(1)
-        out["proj"] = torch.cat([lin, g.permute(1, 0, 2).reshape(d_x, k * d)], 1).contiguous()
+            const = const + (mt * mt * pinv).sum(1)
+        # latent columns ordered (d, K) so |.|^2 over d runs along contiguous K-vectors
+        g_dk = g.permute(1, 2, 0).reshape(d_x, d * k)
+        g_mu = torch.einsum("kd,kdj->jk", mt, g).reshape(d * k)
+        out["proj"] = torch.cat([lin, g_dk], 1).contiguous()
+        out["bias"] = torch.cat([const, -g_mu])
         return out
 
     def _component_log_prob(self, x: torch.Tensor, c: Cache) -> tuple[torch.Tensor, Any]:
         n, k, d = x.shape[0], self.n_components, self.latent_dim
-        y = x @ c["proj"]  # (n, K + K d): linear terms and whitened latent coordinates together
-        lin = y[:, :k]
-        pc = y[:, k:].view(n, k, d) - c["g_mu"]  # (n, K, d) = G_k^T (x - mu_k)
+        # one GEMM for the linear terms (+ constants) and the whitened latent coordinates
+        y = torch.addmm(c["bias"], x, c["proj"])
+        pc = y[:, k:].view(n, d, k)  # pc[:, j, k] = (G_k^T (x - mu_k))_j
         if self.iso_noise:
             sq = (x * x).sum(1, keepdim=True)
-            quad = (sq - 2.0 * lin) * c["pinv"]
+            maha = torch.addcmul(y[:, :k], sq, c["pinv"])
         else:
             sq = x * x
-            quad = sq @ c["prec_t"] + lin
-        maha = quad + c["const"] - (pc * pc).sum(2)
+            maha = torch.addmm(y[:, :k], sq, c["prec_t"])
+        for j in range(d):  # minus the Woodbury correction |G_k^T r|^2
+            maha = maha.addcmul(pc[:, j], pc[:, j], value=-1.0)
         return -0.5 * maha, (pc, sq)
 
     # ------------------------------------------------------------------ EM statistics
@@ -107,14 +112,54 @@ class LowRankMixture(MixturePrior):
     def _accumulate(
         self, s: Stats, x: torch.Tensor, resp: torch.Tensor, extra: Any, c: Cache
     ) -> None:
+        s["counts"] += resp.sum(0)
+        nonzero = resp > 0
+        if int(nonzero.sum()) < 0.2 * resp.numel():
+            self._accumulate_sparse(s, x, resp, nonzero, extra, c)
+        else:
+            self._accumulate_dense(s, x, resp, extra, c)
+
+    def _accumulate_sparse(
+        self,
+        s: Stats,
+        x: torch.Tensor,
+        resp: torch.Tensor,
+        nonzero: torch.Tensor,
+        extra: Any,
+        c: Cache,
+    ) -> None:
+        # In D ~ 100+ posteriors are nearly hard, so most responsibilities are exact zeros (see
+        # base._normalize): per component, only its own rows enter the GEMMs -- the same sums
+        # in O(nnz D d) instead of O(n K D d).
         pc, sq = extra
-        n, k, d = pc.shape
-        ez = torch.bmm(pc.transpose(0, 1), c["c_inv"])  # (K, n, d) posterior means E[z | x, k]
+        k_all, d = self.n_components, self.latent_dim
+        for k in range(k_all):
+            rows = nonzero[:, k].nonzero()[:, 0]
+            if rows.numel() == 0:
+                continue
+            r = resp[rows, k]
+            ez = pc[rows, :, k] @ c["c_inv"][k]  # (n_k, d) posterior means E[z | x, k]
+            rez = ez * r[:, None]
+            sx = x[rows].T @ torch.cat([r[:, None], rez], 1)  # (D, d + 1)
+            s["sx"][:, k] += sx[:, 0]
+            s["sx"][:, k_all + k * d : k_all + (k + 1) * d] += sx[:, 1:]
+            s["sz"][k] += rez.sum(0)
+            s["szz"][k] += rez.T @ ez
+            if self.iso_noise:
+                s["s2"][k] += (sq[rows, 0] * r).sum()
+            else:
+                s["s2"][:, k] += sq[rows].T @ r
+
+    def _accumulate_dense(
+        self, s: Stats, x: torch.Tensor, resp: torch.Tensor, extra: Any, c: Cache
+    ) -> None:
+        pc, sq = extra
+        n, d, k = pc.shape
+        ez = torch.bmm(pc.permute(2, 0, 1), c["c_inv"])  # (K, n, d) posterior means E[z | x, k]
         rez = ez * resp.T[:, :, None]
         w = torch.empty(n, k * (d + 1), dtype=F64, device=x.device)
         w[:, :k] = resp
         w[:, k:].view(n, k, d).copy_(rez.transpose(0, 1))
-        s["counts"] += resp.sum(0)
         s["sx"] += x.T @ w  # one GEMM for the means and the cross moments of all components
         s["sz"] += rez.sum(1)
         s["szz"] += torch.bmm(rez.transpose(1, 2), ez)
