@@ -26,7 +26,8 @@ from torch import nn
 from motionprior.features import PoseFeaturizer
 from motionprior.kinematics import ForwardKinematics
 from motionprior.markers import Markerset
-from motionprior.rotations import so3_log, split_heading
+from motionprior.energy import LikelihoodFunction, MarkerModel, pose_vector
+from motionprior.rotations import so3_log
 from motionprior.skeleton import Skeleton
 
 
@@ -43,9 +44,10 @@ class ReconConfig:
     max_iter: int = 20
     first_max_iter: int = 200  # the first frame starts cold
     history_size: int = 10
-    tolerance_grad: float = 1e-5
-    tolerance_change: float = 1e-9
+    tolerance_grad: float = 1.0
+    tolerance_change: float = 1e-3
     extrapolate: bool = True  # warm start at q_{t-1} + (q_{t-1} - q_{t-2})
+    gradient: str = "analytic"  # analytic (closed form through FK) | autograd (reference)
     dtype: str = "float64"
     device: str = "cpu"
 
@@ -80,31 +82,30 @@ class Reconstruction:
 
 
 class FrameEnergy(nn.Module):
-    """E_lik + E_prior for one frame of B sequences: (B, n_q) unknowns -> (B,) energies."""
+    """E_lik + E_prior for one frame of B sequences: (B, n_q) unknowns -> (B,) energies.
+
+    gradient="analytic" (default) attaches the closed-form gradient of motionprior.energy;
+    "autograd" differentiates the same energy through FK (the reference it is tested against).
+    """
 
     def __init__(self, reconstructor: Reconstructor, seq: Sequences):
         super().__init__()
         r = reconstructor
         self.r = r
         dt = r.dtype
-        self.offsets = torch.stack(
-            [torch.as_tensor(s.offsets, dtype=dt) for s in seq.skeletons]
-        ).to(r.device)  # (B, J, 3): bone lengths differ per subject
+        offsets = torch.stack([torch.as_tensor(s.offsets, dtype=dt) for s in seq.skeletons])
+        self.offsets = offsets.to(r.device)  # (B, J, 3): bone lengths differ per subject
         self.moving = torch.as_tensor(r.featurizer.moving, device=r.device)
         self.fixed = torch.as_tensor(r.featurizer.fixed, dtype=dt, device=r.device)
+        self.model = MarkerModel(r.fk, r.marker_layer, self.offsets, self.moving, self.fixed)
 
     def rotations(self, q: torch.Tensor) -> torch.Tensor:
         """(B, n_q) -> local rotations (B, J, 3, 3)."""
-        B = q.shape[0]
-        rots = roma.rotvec_to_rotmat(q[:, 3:].reshape(B, -1, 3))  # root + moving joints
-        out = self.fixed.expand(B, *self.fixed.shape)
-        index = torch.cat([self.moving.new_zeros(1), self.moving])
-        return out.index_copy(1, index, rots)
+        return self.model.rotations(q)
 
     def pose(self, q: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
         """(B, D) pose vectors: root tilt (heading removed) and the moving joints' rotvecs."""
-        _, tilt = split_heading(local[:, 0])
-        return torch.cat([so3_log(tilt), q[:, 6:]], dim=1)
+        return pose_vector(q, local[:, 0])
 
     def forward(
         self,
@@ -114,18 +115,45 @@ class FrameEnergy(nn.Module):
         weight: torch.Tensor,
         history: torch.Tensor,
         prior: nn.Module | None,
+        rows: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        r = self.r
+        """(B, n_q) or, with `rows` (R,), the (R, n_q) unknowns of those sequences -> energies."""
+        cfg = self.r.config
+        offsets = self.offsets
+        if rows is not None:
+            c_pos, weight, history, offsets = (
+                c_pos[rows],
+                weight[rows],
+                history[rows],
+                offsets[rows],
+            )
+            c_rot = None if c_rot is None else c_rot[rows]
+        if cfg.gradient == "analytic":
+            e = LikelihoodFunction.apply(
+                q,
+                self.model,
+                c_pos,
+                c_rot,
+                weight,
+                cfg.sigma_p,
+                cfg.sigma_r,
+                cfg.use_orientation,
+                offsets,
+            )
+            if prior is not None:
+                x = pose_vector(q, roma.rotvec_to_rotmat(q[:, 3:6]))
+                e = e - cfg.prior_weight * prior.log_prob(torch.cat([x, history], dim=1))
+            return e
         local = self.rotations(q)
-        pos, rot = r.fk(q[:, :3], local, self.offsets)
-        mp, mr = r.marker_layer(pos, rot)
-        e = (weight * (mp - c_pos).square().sum(-1)).sum(-1) / (2 * r.config.sigma_p**2)
-        if c_rot is not None and r.config.use_orientation:
+        pos, rot = self.r.fk(q[:, :3], local, offsets)
+        mp, mr = self.r.marker_layer(pos, rot)
+        e = (weight * (mp - c_pos).square().sum(-1)).sum(-1) / (2 * cfg.sigma_p**2)
+        if c_rot is not None and cfg.use_orientation:
             dev = so3_log(c_rot.transpose(-1, -2) @ mr)
-            e = e + (weight * dev.square().sum(-1)).sum(-1) / (2 * r.config.sigma_r**2)
+            e = e + (weight * dev.square().sum(-1)).sum(-1) / (2 * cfg.sigma_r**2)
         if prior is not None:
             window = torch.cat([self.pose(q, local), history], dim=1)
-            e = e - r.config.prior_weight * prior.log_prob(window)
+            e = e - cfg.prior_weight * prior.log_prob(window)
         return e
 
 
@@ -222,8 +250,10 @@ class Reconstructor:
             c_pos, weight = c_pos_all[:, t], weight_all[:, t]
             c_rot = None if c_rot_all is None else c_rot_all[:, t]
 
-            def objective(x, c_pos=c_pos, c_rot=c_rot, weight=weight, history=history, prior=prior):
-                return energy(x, c_pos, c_rot, weight, history, prior)
+            def objective(
+                x, rows=None, c_pos=c_pos, c_rot=c_rot, weight=weight, history=history, prior=prior
+            ):
+                return energy(x, c_pos, c_rot, weight, history, prior, rows)
 
             if t > 0:
                 q = q_out[:, t - 1].clone()
@@ -265,6 +295,8 @@ def _solve(solver: str, objective, x0: torch.Tensor, **kw):
         raise ValueError(f"unknown solver {solver!r}; use one of {sorted(solvers)}")
     if solver == "batched" and x0.shape[0] == 1:
         solver = "each"  # one problem: torch.optim.LBFGS itself, same iterates, less bookkeeping
+    if solver == "batched":
+        kw["row_subset"] = True  # only the problems still running are evaluated
     return solvers[solver](objective, x0, **kw)
 
 

@@ -10,8 +10,8 @@ solver: batched        # batched (per-problem L-BFGS, batched) | summed | each (
 max_iter: 20
 first_max_iter: 200
 history_size: 10
-tolerance_grad: 1.0e-5
-tolerance_change: 1.0e-9
+tolerance_grad: 1.0
+tolerance_change: 1.0e-3
 extrapolate: true
 dtype: float64
 device: cpu

@@ -463,8 +463,13 @@ def batched_lbfgs(
     history_size: int = 100,
     lr: float = 1.0,
     line_search_fn: str | None = "strong_wolfe",
+    row_subset: bool = False,
 ) -> LBFGSResult:
     """Minimise B independent problems, each as one `torch.optim.LBFGS(...).step` would.
+
+    With `row_subset=True` the objective is called as `objective(x_rows, rows)` on the problems
+    still running only (`rows`: their (R,) batch indices), so problems that stopped early cost
+    nothing while a few slow ones finish; the results are the same.
 
     Args:
         objective: `(B, n) -> (B,)`; row b of the output must depend only on row b of the
@@ -503,8 +508,18 @@ def batched_lbfgs(
     solver = _Solver(x0, max_iter, max_eval, tolerance_grad, tolerance_change, history_size, lr)
     batch_evals = 0
     with torch.no_grad():
-        while bool((solver.phase != _STOPPED).any()):
-            f, g = _evaluate(objective, solver.trial_points())
+        while bool((running := solver.phase != _STOPPED).any()):
+            x = solver.trial_points()
+            if row_subset and not bool(running.all()):
+                rows = running.nonzero().squeeze(1)
+                f_rows, g_rows = _evaluate(lambda xr: objective(xr, rows), x[rows])  # noqa: B023
+                # stopped rows keep their last values (the solver never reads them again)
+                f, g = solver.f.clone(), torch.zeros_like(x)
+                f[rows], g[rows] = f_rows, g_rows
+            elif row_subset:
+                f, g = _evaluate(lambda xr: objective(xr, None), x)
+            else:
+                f, g = _evaluate(objective, x)
             batch_evals += 1
             solver.advance(f, g)
     return LBFGSResult(

@@ -1,0 +1,152 @@
+"""MAP reconstruction: the analytic gradient, the solvers, and reconstructions of real clips."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from motionprior.catalog import Catalog
+from motionprior.dataset import load_canonical
+from motionprior.evaluation.metrics import sequence_errors
+from motionprior.evaluation.prior_cache import training_windows
+from motionprior.features import PoseFeaturizer
+from motionprior.markers import load_markerset, synthesize_markers
+from motionprior.optim import batched_lbfgs, lbfgs_each
+from motionprior.priors import build_prior
+from motionprior.reconstruct import FrameEnergy, ReconConfig, Reconstructor, sequences_from_markers
+
+
+@pytest.fixture(scope="module")
+def walks(data_dir, tmp_path_factory):
+    """Four CMU ASF walks at 60 Hz: three train a small prior, the fourth is held out."""
+    cat = Catalog.read(data_dir)
+    clips = cat.select(category="walking", skeleton="cmu-asf").clips[:4]
+    motions = load_canonical(cat, clips, 60, tmp_path_factory.mktemp("motions"), progress=False)
+    train, test = motions[1:], motions[0].slice(0, 90)
+    feat = PoseFeaturizer.fit(train)
+    X = training_windows(train, feat, window=1, stride=2)
+    prior = build_prior("fa", n_components=8, latent_dim=4, max_iter=30, seed=0).fit(X)
+    return feat, prior, test
+
+
+def frame_problem(walks, markerset: str, B: int = 3):
+    feat, prior, test = walks
+    ms = load_markerset(markerset)
+    pos, rot = synthesize_markers(test, ms)
+    seq = sequences_from_markers(
+        [test.skeleton] * B, [pos[b * 5 :] for b in range(B)], [rot[b * 5 :] for b in range(B)]
+    )
+    return feat, prior, test, ms, seq
+
+
+@pytest.mark.parametrize("markerset", ["sparse6", "full18"])
+def test_analytic_gradient_equals_autograd(walks, markerset):
+    feat, prior, test, ms, seq = frame_problem(walks, markerset)
+    B = seq.positions.shape[0]
+    torch.manual_seed(0)
+    out = {}
+    w = torch.rand(B, len(ms), dtype=torch.float64)  # some markers half-trusted
+    for mode in ("analytic", "autograd"):
+        rec = Reconstructor(feat, prior, ms, test.skeleton, ReconConfig(gradient=mode))
+        energy = FrameEnergy(rec, seq)
+        if mode == "analytic":
+            noise = 0.3 * torch.randn(B, rec.n_q, dtype=torch.float64)
+        q = (rec.initial_q(seq) + noise).requires_grad_(True)
+        hist = feat.from_motion(test).pose[3:4].expand(B, -1)
+        e = energy(q, seq.positions[:, 4], seq.rotations[:, 4], w, hist, rec.priors[1])
+        (g,) = torch.autograd.grad(e.sum(), q)
+        out[mode] = (e.detach(), g)
+    assert torch.allclose(out["analytic"][0], out["autograd"][0], rtol=1e-12)
+    assert torch.allclose(out["analytic"][1], out["autograd"][1], rtol=1e-9, atol=1e-9)
+
+
+def test_row_subset_gives_the_same_iterates(walks):
+    """Evaluating only the problems still running changes nothing but the cost."""
+    feat, prior, test, ms, seq = frame_problem(walks, "sparse6", B=4)
+    rec = Reconstructor(feat, prior, ms, test.skeleton, ReconConfig())
+    energy = FrameEnergy(rec, seq)
+    args = (seq.positions[:, 0], seq.rotations[:, 0], torch.ones(4, len(ms), dtype=torch.float64))
+    hist = torch.zeros(4, 0, dtype=torch.float64)
+    prior0 = rec.priors[0]
+    q0 = rec.initial_q(seq)
+    kw = {"max_iter": 400, "tolerance_change": 1e-6, "tolerance_grad": 1e-2}
+    full = batched_lbfgs(lambda x: energy(x, *args, hist, prior0), q0, **kw)
+    sub = batched_lbfgs(
+        lambda x, rows: energy(x, *args, hist, prior0, rows), q0, row_subset=True, **kw
+    )
+    each = lbfgs_each(lambda x: energy(x, *args, hist, prior0), q0, **kw)
+    # same decisions; x differs by round-off only (BLAS sums depend on the number of rows)
+    assert torch.equal(full.n_iter, sub.n_iter) and torch.allclose(full.x, sub.x, atol=1e-6)
+    assert torch.allclose(full.f, each.f, rtol=1e-6)
+    assert len(set(full.n_iter.tolist())) > 1  # the problems really stop at different times
+
+
+def reconstruct(walks, markerset, prior_on=True, **cfg):
+    feat, prior, test, ms, _ = frame_problem(walks, markerset)
+    pos, rot = synthesize_markers(test, ms)
+    rec = Reconstructor(feat, prior if prior_on else None, ms, test.skeleton, ReconConfig(**cfg))
+    out = rec.reconstruct(sequences_from_markers([test.skeleton], [pos], [rot]))
+    e = sequence_errors(test, out.local_rotations[0].numpy(), out.root_positions[0].numpy())
+    return e, out, feat
+
+
+def test_full18_with_exact_markers_is_nearly_exact(walks):
+    e, _, feat = reconstruct(walks, "full18", prior_on=False, sigma_p=0.002, sigma_r=0.005)
+    assert e.pos_cm.mean() < 0.5
+    # spine and collar twists are not observable even from 18 markers: a few degrees remain
+    assert e.rot_deg[:, feat.moving].mean() < 4.0
+
+
+def test_prior_beats_ik_with_sparse6(walks):
+    e_prior, out, feat = reconstruct(walks, "sparse6")
+    e_ik, _, _ = reconstruct(walks, "sparse6", prior_on=False)
+    deg = lambda e: e.rot_deg[:, feat.moving].mean()  # noqa: E731
+    print(f"\nsparse6 held-out CMU walk: fa prior {deg(e_prior):.1f} deg, IK {deg(e_ik):.1f} deg")
+    assert deg(e_prior) < 0.7 * deg(e_ik)
+    assert np.isfinite(out.local_rotations.numpy()).all()
+
+
+def test_missing_markers_drop_out(walks):
+    """NaN markers (a whole marker missing for a stretch) give a finite reconstruction."""
+    feat, prior, test, ms, _ = frame_problem(walks, "sparse6")
+    pos, rot = synthesize_markers(test, ms)
+    pos[20:50, 2] = np.nan
+    rot[20:50, 2] = np.nan
+    rec = Reconstructor(feat, prior, ms, test.skeleton, ReconConfig())
+    out = rec.reconstruct(sequences_from_markers([test.skeleton], [pos], [rot]))
+    assert torch.isfinite(out.local_rotations).all()
+    e = sequence_errors(test, out.local_rotations[0].numpy(), out.root_positions[0].numpy())
+    assert e.pos_cm[20:50].mean() < 15
+
+
+def test_batched_sequences_match_one_by_one(walks):
+    """Solving sequences in one batch gives each the result it gets alone: the same iterates
+    for a fixed budget; at the default (loose) tolerances, the same errors."""
+    feat, prior, test, ms, seq = frame_problem(walks, "sparse6", B=3)
+    seq.positions, seq.rotations = seq.positions[:, :20], seq.rotations[:, :20]
+    seq.lengths = torch.full((3,), 20)
+    # a short fixed budget: the same iterates (round-off cannot grow over a few steps)
+    short = {"tolerance_grad": 1e-9, "tolerance_change": 1e-12, "max_iter": 3, "first_max_iter": 5}
+    for cfg, atol in [(short, 1e-8), ({}, None)]:
+        rec = Reconstructor(feat, prior, ms, test.skeleton, ReconConfig(**cfg))
+        together = rec.reconstruct(seq)
+        for b in range(3):
+            one = sequences_from_markers(
+                [test.skeleton], [seq.positions[b].numpy()], [seq.rotations[b].numpy()]
+            )
+            alone = rec.reconstruct(one)
+            if atol is not None:
+                assert torch.allclose(
+                    together.local_rotations[b], alone.local_rotations[0], atol=atol
+                )
+            else:
+                ref = test.slice(5 * b, 5 * b + 20)
+                e1 = sequence_errors(
+                    ref, together.local_rotations[b].numpy(), together.root_positions[b].numpy()
+                )
+                e2 = sequence_errors(
+                    ref, alone.local_rotations[0].numpy(), alone.root_positions[0].numpy()
+                )
+                # the loose default tolerances fix each answer to ~0.5 deg only (solver path)
+                assert abs(e1.rot_deg.mean() - e2.rot_deg.mean()) < 0.5
