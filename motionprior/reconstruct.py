@@ -23,10 +23,10 @@ import roma
 import torch
 from torch import nn
 
+from motionprior.energy import LikelihoodFunction, MarkerModel, pose_vector
 from motionprior.features import PoseFeaturizer
 from motionprior.kinematics import ForwardKinematics
 from motionprior.markers import Markerset
-from motionprior.energy import LikelihoodFunction, MarkerModel, pose_vector
 from motionprior.rotations import so3_log
 from motionprior.skeleton import Skeleton
 
@@ -88,12 +88,12 @@ class FrameEnergy(nn.Module):
     "autograd" differentiates the same energy through FK (the reference it is tested against).
     """
 
-    def __init__(self, reconstructor: Reconstructor, seq: Sequences):
+    def __init__(self, reconstructor: Reconstructor, skeletons: list[Skeleton]):
         super().__init__()
         r = reconstructor
         self.r = r
         dt = r.dtype
-        offsets = torch.stack([torch.as_tensor(s.offsets, dtype=dt) for s in seq.skeletons])
+        offsets = torch.stack([torch.as_tensor(s.offsets, dtype=dt) for s in skeletons])
         self.offsets = offsets.to(r.device)  # (B, J, 3): bone lengths differ per subject
         self.moving = torch.as_tensor(r.featurizer.moving, device=r.device)
         self.fixed = torch.as_tensor(r.featurizer.fixed, dtype=dt, device=r.device)
@@ -197,89 +197,143 @@ class Reconstructor:
 
     # -- initial guess -------------------------------------------------------------------------
     def initial_q(self, seq: Sequences) -> torch.Tensor:
+        """(B, n_q) starting point for the first frame of `seq` (see `initial_q_from`)."""
+        pos0 = seq.positions[:, 0].to(self.device, self.dtype)
+        rot0 = None if seq.rotations is None else seq.rotations[:, 0].to(self.device, self.dtype)
+        missing = ~torch.isfinite(pos0).all(-1)
+        return self.initial_q_from(torch.nan_to_num(pos0), rot0, missing)
+
+    def initial_q_from(
+        self, pos0: torch.Tensor, rot0: torch.Tensor | None, missing: torch.Tensor
+    ) -> torch.Tensor:
         """(B, n_q): root at the pelvis marker (or the markers' centroid), facing as the pelvis
         marker does, joints at the prior's most likely component mean (zero without a prior)."""
-        B = seq.positions.shape[0]
+        B = pos0.shape[0]
         q = torch.zeros(B, self.n_q, dtype=self.dtype, device=self.device)
-        pos0 = seq.positions[:, 0].to(self.dtype)
         names = self.markerset.names
+        seen = (~missing).to(self.dtype).unsqueeze(-1)
+        centroid = (pos0 * seen).sum(1) / seen.sum(1).clamp_min(1)
         if "pelvis" in names:
-            root = pos0[:, names.index("pelvis")]
+            i = names.index("pelvis")
+            q[:, :3] = torch.where(missing[:, i, None], centroid, pos0[:, i])
         else:
-            root = torch.nanmean(pos0, dim=1)
-        q[:, :3] = torch.nan_to_num(root)
-        if seq.rotations is not None and "pelvis" in names:
-            rot = seq.rotations[:, 0, names.index("pelvis")].to(self.dtype)
-            ok = torch.isfinite(rot).flatten(1).all(1)
-            q[ok, 3:6] = roma.rotmat_to_rotvec(rot[ok])
+            q[:, :3] = centroid
+        if rot0 is not None and "pelvis" in names:
+            i = names.index("pelvis")
+            ok = ~missing[:, i]
+            if ok.any():
+                q[ok, 3:6] = so3_log(rot0[ok, i])
         if self.prior is not None:
             mean = self.prior.means[torch.argmax(self.prior.weights)][: self.featurizer.dim]
             q[:, 6:] = mean[3:].to(self.dtype)
         return q
 
     # -- the solve ----------------------------------------------------------------------------
-    def reconstruct(self, seq: Sequences) -> Reconstruction:
-        cfg = self.config
-        B, T, M = seq.positions.shape[:3]
-        D, m = self.featurizer.dim, cfg.window
-        energy = FrameEnergy(self, seq)
-        c_pos_all = seq.positions.to(self.device, self.dtype)
-        missing = ~torch.isfinite(c_pos_all).all(-1)
-        c_rot_all = None
-        if seq.rotations is not None:
-            c_rot_all = seq.rotations.to(self.device, self.dtype)
-            missing |= ~torch.isfinite(c_rot_all).flatten(-2).all(-1)
-            c_rot_all = torch.where(
-                missing[..., None, None], torch.eye(3, dtype=self.dtype), c_rot_all
-            )
-        weight_all = (~missing).to(self.dtype)
-        c_pos_all = torch.nan_to_num(c_pos_all)
+    def start(self, skeletons: list[Skeleton]) -> FrameSolver:
+        """A FrameSolver for len(skeletons) sequences, to feed one frame at a time."""
+        return FrameSolver(self, skeletons)
 
+    def reconstruct(self, seq: Sequences) -> Reconstruction:
+        """Reconstruct every frame of every sequence of the batch."""
+        B, T = seq.positions.shape[:2]
+        solver = FrameSolver(self, seq.skeletons)
         q_out = torch.zeros(B, T, self.n_q, dtype=self.dtype, device=self.device)
-        pose_out = torch.zeros(B, T, D, dtype=self.dtype, device=self.device)
+        pose_out = torch.zeros(B, T, self.featurizer.dim, dtype=self.dtype, device=self.device)
         iters = torch.zeros(B, T, dtype=torch.long)
         e_out = torch.zeros(B, T, dtype=self.dtype)
-        q = self.initial_q(seq)
-        q_prev = None
         seconds = np.zeros(T)
         for t in range(T):
             t0 = time.perf_counter()
-            k = min(t, m)  # poses of history available
-            history = pose_out[:, t - k : t].flip(1).reshape(B, k * D) if k else pose_out[:, :0, 0]
-            prior = self.priors[k] if self.prior is not None else None
-            c_pos, weight = c_pos_all[:, t], weight_all[:, t]
-            c_rot = None if c_rot_all is None else c_rot_all[:, t]
-
-            def objective(
-                x, rows=None, c_pos=c_pos, c_rot=c_rot, weight=weight, history=history, prior=prior
-            ):
-                return energy(x, c_pos, c_rot, weight, history, prior, rows)
-
-            if t > 0:
-                q = q_out[:, t - 1].clone()
-                if cfg.extrapolate and q_prev is not None:
-                    q = q + (q_out[:, t - 1] - q_prev)
-                q_prev = q_out[:, t - 1]
-            res = _solve(
-                cfg.solver,
-                objective,
-                q,
-                max_iter=cfg.first_max_iter if t == 0 else cfg.max_iter,
-                history_size=cfg.history_size,
-                tolerance_grad=cfg.tolerance_grad,
-                tolerance_change=cfg.tolerance_change,
-            )
-            q_t = _wrap_rotvecs(res.x.detach())
-            q_out[:, t] = q_t
-            with torch.no_grad():
-                local = energy.rotations(q_t)
-                pose_out[:, t] = energy.pose(q_t, local)
-            iters[:, t] = res.n_iter.cpu()
-            e_out[:, t] = res.f.detach().cpu()
+            rot = None if seq.rotations is None else seq.rotations[:, t]
+            step = solver.step(seq.positions[:, t], rot)
+            q_out[:, t], pose_out[:, t] = step.q, step.pose
+            iters[:, t], e_out[:, t] = step.n_iter, step.energy
             seconds[t] = time.perf_counter() - t0
         with torch.no_grad():
-            local = energy.rotations(q_out.reshape(B * T, -1)).reshape(B, T, -1, 3, 3)
+            local = solver.energy.rotations(q_out.reshape(B * T, -1)).reshape(B, T, -1, 3, 3)
         return Reconstruction(local, q_out[..., :3], pose_out, seq.lengths, iters, e_out, seconds)
+
+
+@dataclass
+class FrameResult:
+    """One solved frame of B sequences."""
+
+    q: torch.Tensor  # (B, n_q) unknowns
+    pose: torch.Tensor  # (B, D) pose vector
+    local_rotations: torch.Tensor  # (B, J, 3, 3)
+    n_iter: torch.Tensor  # (B,)
+    energy: torch.Tensor  # (B,)
+
+
+class FrameSolver:
+    """Reconstruct B sequences frame by frame: keeps the warm start and the pose history.
+
+    `step(positions (B, M, 3), rotations (B, M, 3, 3) or None)` solves the next frame (NaN
+    markers drop out) and returns a FrameResult. The offline `Reconstructor.reconstruct` and
+    the streaming API are both this loop.
+    """
+
+    def __init__(self, reconstructor: Reconstructor, skeletons: list[Skeleton]):
+        self.r = reconstructor
+        self.energy = FrameEnergy(reconstructor, skeletons)
+        self.B = len(skeletons)
+        self.reset()
+
+    def reset(self) -> None:
+        r = self.r
+        self.t = 0
+        self.q_last: torch.Tensor | None = None
+        self.q_before: torch.Tensor | None = None
+        self.poses: list[torch.Tensor] = []  # the last m poses, newest last
+        self.max_iter_next = r.config.first_max_iter
+
+    def step(self, positions: torch.Tensor, rotations: torch.Tensor | None = None) -> FrameResult:
+        r, cfg = self.r, self.r.config
+        c_pos = torch.as_tensor(positions).to(r.device, r.dtype)
+        missing = ~torch.isfinite(c_pos).all(-1)
+        c_rot = None
+        if rotations is not None:
+            c_rot = torch.as_tensor(rotations).to(r.device, r.dtype)
+            missing |= ~torch.isfinite(c_rot).flatten(-2).all(-1)
+            c_rot = torch.where(missing[..., None, None], torch.eye(3, dtype=r.dtype), c_rot)
+        weight = (~missing).to(r.dtype)
+        c_pos = torch.nan_to_num(c_pos)
+        k = len(self.poses)
+        history = (
+            torch.cat(self.poses[::-1], dim=1)
+            if k
+            else torch.zeros(self.B, 0, dtype=r.dtype, device=r.device)
+        )
+        prior = r.priors[k] if r.prior is not None else None
+        if self.q_last is None:
+            q = r.initial_q_from(c_pos, c_rot, missing)
+        else:
+            q = self.q_last.clone()
+            if cfg.extrapolate and self.q_before is not None:
+                q = q + (self.q_last - self.q_before)
+        energy = self.energy
+
+        def objective(x, rows=None):
+            return energy(x, c_pos, c_rot, weight, history, prior, rows)
+
+        res = _solve(
+            cfg.solver,
+            objective,
+            q,
+            max_iter=self.max_iter_next,
+            history_size=cfg.history_size,
+            tolerance_grad=cfg.tolerance_grad,
+            tolerance_change=cfg.tolerance_change,
+        )
+        q_t = _wrap_rotvecs(res.x.detach())
+        with torch.no_grad():
+            local = energy.rotations(q_t)
+            pose = energy.pose(q_t, local)
+        self.q_before, self.q_last = self.q_last, q_t
+        self.poses = (self.poses + [pose])[-cfg.window :] if cfg.window else []
+        self.max_iter_next = cfg.max_iter
+        self.t += 1
+        return FrameResult(q_t, pose, local, res.n_iter.cpu(), res.f.detach().cpu())
 
 
 def _solve(solver: str, objective, x0: torch.Tensor, **kw):

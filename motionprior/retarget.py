@@ -235,3 +235,38 @@ def calibrate_twist(clips: list[tuple[Rig, Motion]]) -> dict[str, float]:
         h = np.asarray(want)
         twist[limb] = round(float(np.degrees(np.arctan2(d @ np.cross(a, h), a @ h))), 2)
     return twist
+
+
+def from_canonical(motion: Motion, tpose: TPose, native: Skeleton) -> Motion:
+    """The inverse retarget: a canonical motion on the native skeleton `tpose` was built from.
+
+    Joints the canonical body follows take their canonical orientation back through the
+    T-pose (G = W^T R_can W G_T); the others keep their rest rotation. The root is placed so
+    that the native pelvis lands on the canonical root.
+    """
+    w = tpose.world
+    T = motion.num_frames
+    rest = rest_rotations(tpose.rig, native)
+    parents = native.parents
+    follows = {n: canonical.INDEX[c] for c, n in tpose.native_index.items()}
+    fk_can = ForwardKinematics(motion.skeleton)
+    _, glob_can = fk_can(
+        torch.as_tensor(motion.root_positions), torch.as_tensor(motion.local_rotations)
+    )
+    glob_can = glob_can.numpy()
+    glob = np.empty((T, native.num_joints, 3, 3))
+    local = np.empty_like(glob)
+    for n in range(native.num_joints):
+        p = parents[n]
+        if n in follows:
+            i = follows[n]
+            glob[:, n] = w.T @ glob_can[:, i] @ w @ tpose.native_global[i]
+            local[:, n] = glob[:, n] if p < 0 else np.swapaxes(glob[:, p], -1, -2) @ glob[:, n]
+        else:
+            local[:, n] = rest[n]
+            glob[:, n] = local[:, n] if p < 0 else glob[:, p] @ local[:, n]
+    fk = ForwardKinematics(native)
+    pos0, _ = fk(torch.zeros(T, 3, dtype=torch.float64), torch.as_tensor(local))
+    pelvis = tpose.native_index["pelvis"]
+    root = motion.root_positions @ w - pos0.numpy()[:, pelvis]  # (x @ w == w.T x per row)
+    return Motion(motion.name, motion.fps, native, root, local)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import roma
 import torch
 
 from motionprior.catalog import Catalog
@@ -49,7 +50,7 @@ def test_analytic_gradient_equals_autograd(walks, markerset):
     w = torch.rand(B, len(ms), dtype=torch.float64)  # some markers half-trusted
     for mode in ("analytic", "autograd"):
         rec = Reconstructor(feat, prior, ms, test.skeleton, ReconConfig(gradient=mode))
-        energy = FrameEnergy(rec, seq)
+        energy = FrameEnergy(rec, seq.skeletons)
         if mode == "analytic":
             noise = 0.3 * torch.randn(B, rec.n_q, dtype=torch.float64)
         q = (rec.initial_q(seq) + noise).requires_grad_(True)
@@ -61,25 +62,33 @@ def test_analytic_gradient_equals_autograd(walks, markerset):
     assert torch.allclose(out["analytic"][1], out["autograd"][1], rtol=1e-9, atol=1e-9)
 
 
+def true_q(feat, motion, frame: int) -> torch.Tensor:
+    """The unknowns q of one frame of a reference motion (root position, root and joint rotvecs)."""
+    r = torch.as_tensor(motion.local_rotations[frame])
+    rv = roma.rotmat_to_rotvec(r[[0, *feat.moving]])
+    return torch.cat([torch.as_tensor(motion.root_positions[frame]), rv.reshape(-1)])
+
+
 def test_row_subset_gives_the_same_iterates(walks):
     """Evaluating only the problems still running changes nothing but the cost."""
     feat, prior, test, ms, seq = frame_problem(walks, "sparse6", B=4)
     rec = Reconstructor(feat, prior, ms, test.skeleton, ReconConfig())
-    energy = FrameEnergy(rec, seq)
+    energy = FrameEnergy(rec, seq.skeletons)
     args = (seq.positions[:, 0], seq.rotations[:, 0], torch.ones(4, len(ms), dtype=torch.float64))
     hist = torch.zeros(4, 0, dtype=torch.float64)
     prior0 = rec.priors[0]
-    q0 = rec.initial_q(seq)
-    kw = {"max_iter": 400, "tolerance_change": 1e-6, "tolerance_grad": 1e-2}
+    torch.manual_seed(1)
+    q0 = torch.stack([true_q(feat, test, 5 * b) for b in range(4)])
+    q0 = q0 + 0.05 * torch.randn_like(q0) * torch.tensor([0.0, 1.0, 2.0, 4.0])[:, None]
+    kw = {"max_iter": 60, "tolerance_change": 1e-3, "tolerance_grad": 1.0}  # the defaults
     full = batched_lbfgs(lambda x: energy(x, *args, hist, prior0), q0, **kw)
     sub = batched_lbfgs(
         lambda x, rows: energy(x, *args, hist, prior0, rows), q0, row_subset=True, **kw
     )
     each = lbfgs_each(lambda x: energy(x, *args, hist, prior0), q0, **kw)
-    # same decisions; x differs by round-off only (BLAS sums depend on the number of rows)
-    assert torch.equal(full.n_iter, sub.n_iter) and torch.allclose(full.x, sub.x, atol=1e-6)
-    assert torch.allclose(full.f, each.f, rtol=1e-6)
-    assert len(set(full.n_iter.tolist())) > 1  # the problems really stop at different times
+    assert torch.equal(full.n_iter, sub.n_iter) and torch.allclose(full.x, sub.x, atol=1e-9)
+    assert torch.equal(full.n_iter, each.n_iter) and torch.allclose(full.x, each.x, atol=1e-9)
+    assert len(set(full.n_iter.tolist())) > 1, full.n_iter  # they stop at different times
 
 
 def reconstruct(walks, markerset, prior_on=True, **cfg):

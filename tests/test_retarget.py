@@ -14,7 +14,13 @@ from motionprior.catalog import Catalog
 from motionprior.io import load_motion
 from motionprior.kinematics import ForwardKinematics
 from motionprior.motion import Motion
-from motionprior.retarget import build_tpose, calibrate_twist, hinge_axes, to_canonical
+from motionprior.retarget import (
+    build_tpose,
+    calibrate_twist,
+    from_canonical,
+    hinge_axes,
+    to_canonical,
+)
 from motionprior.rigs import detect_rig, load_rig
 from motionprior.rotations import rotation_angle
 from motionprior.skeleton import Skeleton
@@ -188,3 +194,18 @@ def test_limb_twists_in_conf_rig_match_the_data(data_dir):
     for family in FAMILIES:
         errs = hinge_errors(cat, family, 80)
         assert max(errs.values()) < 5, (family, errs)
+
+
+def test_back_to_the_native_rig(data_dir):
+    """from_canonical(to_canonical(m)) gives every followed joint its own global orientation."""
+    cat = Catalog.read(data_dir)
+    for clip in one_per_rig(data_dir):
+        native = cat.load(clip, retarget=False).slice(0, 60)
+        tp = build_tpose(load_rig(clip.skeleton), native.skeleton)
+        back = from_canonical(to_canonical(native, tpose=tp), tp, native.skeleton)
+        (p1, g1), (p2, g2) = fk(native), fk(back)
+        idx = [tp.native_index[c] for c in canonical.JOINTS if c in tp.native_index]
+        ang = np.degrees(rotation_angle(np.swapaxes(g1[:, idx], -1, -2) @ g2[:, idx]))
+        assert ang.max() < 1e-3, clip.skeleton
+        pelvis = tp.native_index["pelvis"]
+        assert np.abs(p1[:, pelvis] - p2[:, pelvis]).max() < 1e-9
