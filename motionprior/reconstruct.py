@@ -40,7 +40,7 @@ class ReconConfig:
     window: int = 1  # m: previous poses in the prior's window
     prior_weight: float = 1.0
     use_orientation: bool = True
-    solver: str = "batched"  # batched | summed | each  (see motionprior.optim)
+    solver: str = "batched"  # batched | summed | each (L-BFGS, motionprior.optim) | gn | lm
     max_iter: int = 20
     first_max_iter: int = 200  # the first frame starts cold
     history_size: int = 10
@@ -48,6 +48,7 @@ class ReconConfig:
     tolerance_change: float = 1e-3
     extrapolate: bool = True  # warm start at q_{t-1} + (q_{t-1} - q_{t-2})
     gradient: str = "analytic"  # analytic (closed form through FK) | autograd (reference)
+    damping: float = 1e-3  # gn/lm: initial Levenberg-Marquardt damping
     dtype: str = "float64"
     device: str = "cpu"
 
@@ -316,15 +317,22 @@ class FrameSolver:
         def objective(x, rows=None):
             return energy(x, c_pos, c_rot, weight, history, prior, rows)
 
-        res = _solve(
-            cfg.solver,
-            objective,
-            q,
-            max_iter=self.max_iter_next,
-            history_size=cfg.history_size,
-            tolerance_grad=cfg.tolerance_grad,
-            tolerance_change=cfg.tolerance_change,
-        )
+        if cfg.solver in ("gn", "lm"):
+            from motionprior.gauss_newton import solve_frame  # the structured solver
+
+            res = solve_frame(
+                energy, q, c_pos, c_rot, weight, history, prior, cfg, self.max_iter_next
+            )
+        else:
+            res = _solve(
+                cfg.solver,
+                objective,
+                q,
+                max_iter=self.max_iter_next,
+                history_size=cfg.history_size,
+                tolerance_grad=cfg.tolerance_grad,
+                tolerance_change=cfg.tolerance_change,
+            )
         q_t = _wrap_rotvecs(res.x.detach())
         with torch.no_grad():
             local = energy.rotations(q_t)

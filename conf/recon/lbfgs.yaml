@@ -13,5 +13,7 @@ history_size: 10
 tolerance_grad: 1.0
 tolerance_change: 1.0e-3
 extrapolate: true
+gradient: analytic     # closed-form gradient through FK (autograd: the reference)
+damping: 1.0e-3        # gn/lm only
 dtype: float64
 device: cpu

@@ -280,9 +280,10 @@ class MixturePrior(nn.Module):
     def _chunk(self, n_features: int) -> int:
         if self.chunk_size is not None:
             return self.chunk_size
-        # ~2**19 float64 entries per (n, K, d+2) intermediate: fits in L2/L3 and bounds memory
+        # ~2**20 float64 entries (8 MB) per (n, K (d+2) + D) intermediate: cache-sized, and memory
+        # stays flat in N
         width = self.n_components * (getattr(self, "latent_dim", 0) + 2) + n_features
-        return int(min(8192, max(256, 2**19 // width)))
+        return int(min(8192, max(256, 2**20 // width)))
 
     def _eval_input(self, X: object) -> tuple[torch.Tensor, tuple[int, ...]]:
         self._require_fitted()
@@ -388,7 +389,7 @@ class MixturePrior(nn.Module):
         gen = torch.Generator().manual_seed(self.seed)
         self._initialize(X, summary, gen, means_init, chunk)
         self.history, self.converged_ = [], False
-        self._reseeds_left = self.n_components
+        self._reseeded: set[int] = set()
         value, stats, worst = self._pass(X, chunk)
         self._record(0, value, on_iteration)
         bar = tqdm(total=self.max_iter, desc=f"fit {self.name}", disable=not verbose, leave=False)
@@ -455,7 +456,8 @@ class MixturePrior(nn.Module):
             centres, _ = kmeans_plusplus(sub, k, gen)
             centres = lloyd(sub, centres, self.kmeans_iter, chunk)
         else:
-            centres = as_data(means_init, name="means_init", n_features=d).to(sub)
+            means_init = as_data(means_init, name="means_init", n_features=d).to(sub)
+            centres = means_init
             if centres.shape[0] != k:
                 raise ValueError(
                     f"means_init must have shape ({k}, {d}), got {tuple(centres.shape)}"
@@ -469,7 +471,7 @@ class MixturePrior(nn.Module):
         if means_init is not None:
             moments.means = centres  # as scikit-learn: the given means, the clusters' spreads
         self._init_from_moments(moments)
-        self._set(means_=moments.means + self.shift_)
+        self._set(means_=moments.means + self.shift_ if means_init is None else means_init)
         self._update_weights(moments.counts * (n / sub.shape[0]), n)
 
     def _pass(self, X: torch.Tensor, chunk: int) -> tuple[float, Stats, _Worst]:
@@ -506,8 +508,11 @@ class MixturePrior(nn.Module):
 
     def _reseed(self, bad: list[int], counts: torch.Tensor, worst: _Worst, X: torch.Tensor) -> bool:
         """Move each bad component onto one of the worst-explained rows, with the covariance of the
-        heaviest component and one point's weight. Skips rows that already sit on a mean."""
-        if self._reseeds_left <= 0:
+        heaviest component and one point's weight. Each component is re-seeded at most once per
+        fit (one that empties again is kept as it is: finite, variances at the floor), so this
+        cannot cycle; rows that already sit on a mean are skipped."""
+        bad = [j for j in bad if j not in self._reseeded]
+        if not bad:
             return False
         n = X.shape[0]
         good = counts.clone()
@@ -523,28 +528,25 @@ class MixturePrior(nn.Module):
                     break
             else:
                 break
-            if self._reseeds_left <= 0:
-                break
             self._copy_component(src, j)
             means = self.means_.clone()
             means[j] = x
             w = self.weights_.clone()
             w[j] = 1.0 / n
             self._set(means_=means, weights_=w / w.sum())
-            self._reseeds_left -= 1
             done.append(j)
             rows.append(r)
-        if not done:
+        self._reseeded.update(bad)
+        left = sorted(set(bad) - set(done))
+        if left:
             warn(
-                f"{self.name}: component(s) {bad} are empty or collapsed but no other point is "
+                f"{self.name}: component(s) {left} are empty or collapsed but no other point is "
                 "left to re-seed them at; kept as they are (variances held at reg_covar)"
             )
-            self._reseeds_left = 0
-            return False
-        tail = "" if self._reseeds_left > 0 else "; re-seeding budget used up"
-        warn(
-            f"{self.name}: iteration {len(self.history)}: component(s) {done} empty or collapsed; "
-            f"re-seeded at the worst-explained row(s) {rows} with component {src}'s "
-            f"covariance{tail}"
-        )
-        return True
+        if done:
+            warn(
+                f"{self.name}: iteration {len(self.history)}: component(s) {done} empty or "
+                f"collapsed; re-seeded at the worst-explained row(s) {rows} with component "
+                f"{src}'s covariance"
+            )
+        return bool(done)

@@ -125,8 +125,11 @@ class FullPrior(MixturePrior):
     def _sample_given(self, labels: torch.Tensor, gen: torch.Generator | None) -> torch.Tensor:
         lab = labels.to(self.weights_.device)
         chol = torch.linalg.cholesky(self.covariances_)
-        eps = self._randn((labels.numel(), self.n_features), gen)
-        return self.means_[lab] + (chol[lab] @ eps[:, :, None])[:, :, 0]
+        out = self._randn((labels.numel(), self.n_features), gen)
+        for k in torch.unique(lab).tolist():  # per component: no (n, D, D) gather
+            rows = lab == k
+            out[rows] = self.means_[k] + out[rows] @ chol[k].T
+        return out
 
     def _marginal_buffers(self, idx: torch.Tensor) -> dict[str, torch.Tensor]:
         return {"covariances_": self.covariances_[:, idx][:, :, idx]}

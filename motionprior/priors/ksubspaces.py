@@ -66,14 +66,33 @@ class KSubspacesPrior(LowRankMixture):
         return self.basis_ * self.rho2_.sqrt(), self.sigma2_.expand(k)
 
     # ------------------------------------------------------------------ hard-assignment pass
-    def _pass(self, X: torch.Tensor, chunk: int) -> tuple[float, Stats, _Worst]:
+    def _subspace_cache(self) -> Cache:
         k, d = self.n_components, self.latent_dim
-        n, d_x = X.shape
         mt = self.means_ - self.shift_
         u = self.basis_
-        proj_mat = torch.cat([mt.T, u.permute(1, 0, 2).reshape(d_x, k * d)], 1)
-        u_mu = torch.einsum("kd,kdj->kj", mt, u)
-        mm = (mt * mt).sum(1)
+        return {
+            "centre": mt,
+            "proj": torch.cat([mt.T, u.permute(1, 0, 2).reshape(-1, k * d)], 1),
+            "u_mu": torch.einsum("kd,kdj->kj", mt, u),
+            "mm": (mt * mt).sum(1),
+        }
+
+    def _residuals(self, x: torch.Tensor, c: Cache) -> tuple[torch.Tensor, torch.Tensor]:
+        """Squared reconstruction residual |r - U_k U_k^T r|^2 and in-subspace energy
+        |U_k^T r|^2, r = x - mu_k, both (n, K), for centred rows x (n, D): one GEMM."""
+        k, d = self.n_components, self.latent_dim
+        y = x @ c["proj"]
+        coords = y[:, k:].view(-1, k, d) - c["u_mu"]  # U_k^T (x - mu_k)
+        inner = (coords * coords).sum(2)
+        dist2 = (x * x).sum(1, keepdim=True) - 2.0 * y[:, :k] + c["mm"]
+        return (dist2 - inner).clamp_min(0.0), inner
+
+    # ------------------------------------------------------------------ hard-assignment pass
+    def _pass(self, X: torch.Tensor, chunk: int) -> tuple[float, Stats, _Worst]:
+        k = self.n_components
+        n, d_x = X.shape
+        c = self._subspace_cache()
+        mt = c["centre"]
         z = {"dtype": F64, "device": X.device}
         s = {
             "counts": torch.zeros(k, **z),
@@ -86,12 +105,8 @@ class KSubspacesPrior(LowRankMixture):
         worst = _Worst(k)
         for sl in chunks(n, chunk):
             x = X[sl].to(F64) - self.shift_
-            y = x @ proj_mat
-            coords = y[:, k:].view(-1, k, d) - u_mu  # U_k^T (x - mu_k)
-            inner = (coords * coords).sum(2)
-            dist2 = (x * x).sum(1, keepdim=True) - 2.0 * y[:, :k] + mm
-            resid = (dist2 - inner).clamp_min(0.0)
-            r, a = resid.min(1)
+            resid, inner = self._residuals(x, c)
+            r, a = resid.min(1)  # step 1: the best-reconstructing subspace
             s["resid"] += r.sum()
             s["inner"] += inner.gather(1, a[:, None]).sum()
             s["counts"] += torch.bincount(a, minlength=k).to(F64)

@@ -113,46 +113,6 @@ class LowRankMixture(MixturePrior):
         self, s: Stats, x: torch.Tensor, resp: torch.Tensor, extra: Any, c: Cache
     ) -> None:
         s["counts"] += resp.sum(0)
-        nonzero = resp > 0
-        if int(nonzero.sum()) < 0.2 * resp.numel():
-            self._accumulate_sparse(s, x, resp, nonzero, extra, c)
-        else:
-            self._accumulate_dense(s, x, resp, extra, c)
-
-    def _accumulate_sparse(
-        self,
-        s: Stats,
-        x: torch.Tensor,
-        resp: torch.Tensor,
-        nonzero: torch.Tensor,
-        extra: Any,
-        c: Cache,
-    ) -> None:
-        # In D ~ 100+ posteriors are nearly hard, so most responsibilities are exact zeros (see
-        # base._normalize): per component, only its own rows enter the GEMMs -- the same sums
-        # in O(nnz D d) instead of O(n K D d).
-        pc, sq = extra
-        k_all, d = self.n_components, self.latent_dim
-        for k in range(k_all):
-            rows = nonzero[:, k].nonzero()[:, 0]
-            if rows.numel() == 0:
-                continue
-            r = resp[rows, k]
-            ez = pc[rows, :, k] @ c["c_inv"][k]  # (n_k, d) posterior means E[z | x, k]
-            rez = ez * r[:, None]
-            sx = x[rows].T @ torch.cat([r[:, None], rez], 1)  # (D, d + 1)
-            s["sx"][:, k] += sx[:, 0]
-            s["sx"][:, k_all + k * d : k_all + (k + 1) * d] += sx[:, 1:]
-            s["sz"][k] += rez.sum(0)
-            s["szz"][k] += rez.T @ ez
-            if self.iso_noise:
-                s["s2"][k] += (sq[rows, 0] * r).sum()
-            else:
-                s["s2"][:, k] += sq[rows].T @ r
-
-    def _accumulate_dense(
-        self, s: Stats, x: torch.Tensor, resp: torch.Tensor, extra: Any, c: Cache
-    ) -> None:
         pc, sq = extra
         n, d, k = pc.shape
         ez = torch.bmm(pc.permute(2, 0, 1), c["c_inv"])  # (K, n, d) posterior means E[z | x, k]
@@ -218,9 +178,12 @@ class LowRankMixture(MixturePrior):
         lam, noise = self._lowrank()
         n, d_x = labels.numel(), self.n_features
         z = self._randn((n, self.latent_dim), gen)
-        eps = self._randn((n, d_x), gen)
-        sd = noise[lab, None].sqrt() if self.iso_noise else noise[lab].sqrt()
-        return self.means_[lab] + (lam[lab] @ z[:, :, None])[:, :, 0] + sd * eps
+        out = self._randn((n, d_x), gen)
+        sd = noise.sqrt()
+        for k in torch.unique(lab).tolist():  # x = mu + L z + Psi^1/2 eps, per component
+            rows = lab == k
+            out[rows] = self.means_[k] + z[rows] @ lam[k].T + out[rows] * sd[k]
+        return out
 
     def _loading_parameters(self) -> int:
         """Free parameters of one D x d loading matrix modulo rotations of the latent space."""

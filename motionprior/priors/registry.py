@@ -36,8 +36,9 @@ def _options(cls: type[MixturePrior]) -> set[str]:
     return names - {"self"}
 
 
-def build_prior(name: str, /, **options: Any) -> MixturePrior:
-    """A new, unfitted prior: build_prior("fa", n_components=50, latent_dim=5, ...).
+def build_prior(name: str, **options: Any) -> MixturePrior:
+    """A new, unfitted prior: build_prior("fa", n_components=50, latent_dim=5, ...), or
+    build_prior(**cfg.prior) with the Hydra group conf/prior (name is a keyword there).
 
     Accepts every constructor option of the family; `latent_dim` is accepted and ignored by the
     families without a latent space (isotropic, diag, full). Unknown options raise TypeError,
