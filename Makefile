@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 export MOTIONPRIOR_DATA ?= $(abspath ../shared/data)
 
-.PHONY: install test test-fast lint bench smoke table2 table3 sweep-kd clean
+.PHONY: install test test-fast lint bench smoke table2 table3 sweep-kd robustness clean
 
 install: $(VENV)/.installed
 
@@ -45,6 +45,11 @@ smoke: install
 sweep-kd: install
 	$(VENV)/bin/motionprior-eval +experiment=sweep_kd
 	$(VENV)/bin/motionprior-plot-kd runs/sweep_kd
+
+# Error against marker noise and occlusion, per prior.
+robustness: install
+	$(VENV)/bin/motionprior-eval +experiment=robustness
+	$(VENV)/bin/motionprior-tables runs/robustness --robustness
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -6,7 +6,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from motionprior.evaluation.tables import PRIOR_ORDER, collect, missing_cells, tables
+from motionprior.evaluation.tables import (
+    PRIOR_ORDER,
+    collect,
+    missing_cells,
+    robustness_table,
+    tables,
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -14,6 +20,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("sweep_dir")
     p.add_argument("--table", choices=["2", "3"], default="3")
     p.add_argument("--metric", default="err_deg", help="err_deg (default), err_cm, root_cm, jitter")
+    p.add_argument("--robustness", action="store_true", help="a noise x occlusion sweep's table")
     p.add_argument(
         "--out", default=None, help="folder for the CSV/Markdown files (default SWEEP_DIR)"
     )
@@ -27,6 +34,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(args.out or args.sweep_dir)
     out.mkdir(parents=True, exist_ok=True)
+    if args.robustness:
+        md, csv_text = robustness_table(jobs, args.metric)
+        print(md)
+        (out / "robustness.md").write_text(md + "\n")
+        (out / "robustness.csv").write_text(csv_text)
+        return 0
     for name, (md, csv_text) in tables(jobs, args.table, args.metric).items():
         print(md, end="\n\n")
         suffix = "" if args.metric == "err_deg" else f"_{args.metric}"

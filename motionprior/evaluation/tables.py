@@ -120,3 +120,34 @@ def missing_cells(jobs: list[dict], markersets: list[str], priors: list[str]) ->
         for c in PAPER_CATEGORIES
         if (p, db, c, ms) not in have
     ]
+
+
+def robustness_table(jobs: list[dict], metric: str = "err_deg") -> tuple[str, str]:
+    """Rows: priors; columns: (noise, occlusion) settings of a robustness sweep."""
+    settings = sorted({(j["noise_cm"], j["dropout"]) for j in jobs})
+    priors = [p for p in PRIOR_ORDER if any(j["prior"] == p for j in jobs)]
+    cells = {(j["prior"], j["noise_cm"], j["dropout"]): j["metrics"][metric] for j in jobs}
+    head = ["Prior"] + [f"noise {n:g} cm/deg, {100 * d:g}% missing" for n, d in settings]
+    lines = ["| " + " | ".join(head) + " |", "|---|" + "---:|" * len(settings)]
+    rows = []
+    for p in priors:
+        vals = [cells.get((p, n, d)) for n, d in settings]
+        row = [PRIOR_NAMES[p]] + ["—" if v is None else f"{v:.2f}" for v in vals]
+        rows.append(row)
+        lines.append("| " + " | ".join(row) + " |")
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["prior"] + [f"noise={n:g},missing={d:g}" for n, d in settings])
+    w.writerows(rows)
+    return "\n".join(lines), buf.getvalue()
+
+
+def kd_series(jobs: list[dict], metric: str = "err_deg") -> dict[str, dict]:
+    """prior -> {"K": {d: (Ks, errs)}, ...} from a sweep over n_components and latent_dim."""
+    out: dict[str, dict] = {}
+    for j in jobs:
+        p = j["prior"]
+        out.setdefault(p, {}).setdefault(j["latent_dim"], []).append(
+            (j["n_components"], j["metrics"][metric])
+        )
+    return {p: {d: sorted(v) for d, v in by_d.items()} for p, by_d in out.items()}
