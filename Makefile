@@ -30,25 +30,25 @@ bench: install
 # The paper's evaluation. Both tables come from one sweep (runs/paper): table2 runs its full18
 # jobs, table3 all of them (full18 for the ratio); finished jobs are skipped on a rerun.
 table2: install
-	$(VENV)/bin/motionprior-eval +experiment=paper hydra.sweeper.params.markerset=full18
+	$(VENV)/bin/motionprior-eval experiment=paper hydra.sweeper.params.markerset=full18
 	$(VENV)/bin/motionprior-tables runs/paper --table 2
 
 table3: install
-	$(VENV)/bin/motionprior-eval +experiment=paper
+	$(VENV)/bin/motionprior-eval experiment=paper
 	$(VENV)/bin/motionprior-tables runs/paper --table 3
 
 # Same pipeline, small subset (CI).
 smoke: install
-	$(VENV)/bin/motionprior-eval +experiment=smoke eval.progress=false
+	$(VENV)/bin/motionprior-eval experiment=smoke eval.progress=false
 	$(VENV)/bin/motionprior-tables runs/smoke --table 3
 
 sweep-kd: install
-	$(VENV)/bin/motionprior-eval +experiment=sweep_kd
+	$(VENV)/bin/motionprior-eval experiment=sweep_kd
 	$(VENV)/bin/motionprior-plot-kd runs/sweep_kd
 
 # Error against marker noise and occlusion, per prior.
 robustness: install
-	$(VENV)/bin/motionprior-eval +experiment=robustness
+	$(VENV)/bin/motionprior-eval experiment=robustness
 	$(VENV)/bin/motionprior-tables runs/robustness --robustness
 
 clean:

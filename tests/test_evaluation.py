@@ -28,8 +28,8 @@ TINY = [
     "eval.max_test_seconds=0.7",
     "eval.folds=2",
     "eval.progress=false",
-    "prior.n_components=2",
-    "prior.max_iter=5",
+    "++prior.n_components=2",  # ++: also valid for prior=none, which has no such key
+    "++prior.max_iter=5",
     "recon.max_iter=6",
     "recon.first_max_iter=30",
 ]
@@ -52,7 +52,7 @@ def test_configs_compose_for_every_group(tmp_path):
     for prior in ("fa", "ppca", "ksubspaces", "isotropic", "diag", "full", "none"):
         assert cfg_for([f"prior={prior}"], tmp_path).prior.name == prior
     with initialize_config_dir(str(config_dir()), version_base="1.3"):
-        paper = compose("config", overrides=["+experiment=paper"], return_hydra_config=True)
+        paper = compose("config", overrides=["experiment=paper"], return_hydra_config=True)
     params = paper.hydra.sweeper.params
     assert params.prior.split(",") == [
         "fa",

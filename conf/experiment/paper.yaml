@@ -1,7 +1,7 @@
 # @package _global_
 # The paper's evaluation: every prior (+ diag, full, none) x category x database x markerset,
 # K=50, d=5. Table 2 reads the full18 jobs, Table 3 the sparse6 jobs (and their ratio).
-#   motionprior-eval +experiment=paper                 (or: make table3)
+#   motionprior-eval experiment=paper                 (or: make table3)
 # Rerunning skips finished jobs (their metrics.json exists): a killed sweep resumes.
 defaults:
   - override /prior: fa
