@@ -2,7 +2,7 @@
 
 motionprior-eval prior=ppca data=golf data.db=whole markerset=full18
 motionprior-eval -m prior=fa,ppca data=walking,golf data.db=self,whole
-motionprior-eval +experiment=table3        # the paper's Table 3 sweep (see conf/experiment)
+motionprior-eval experiment=table3        # the paper's Table 3 sweep (see conf/experiment)
 """
 
 from __future__ import annotations
