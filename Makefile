@@ -21,8 +21,8 @@ test-fast: install
 	$(PY) -m pytest -q -m "not slow"
 
 lint: install
-	$(VENV)/bin/ruff check motionprior tests bench
-	$(VENV)/bin/ruff format --check motionprior tests bench
+	$(VENV)/bin/ruff check motionprior tests bench examples docs
+	$(VENV)/bin/ruff format --check motionprior tests bench examples docs
 
 bench: install
 	$(PY) -m bench

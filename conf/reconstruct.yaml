@@ -1,7 +1,8 @@
 # motionprior-reconstruct: full-body motion from a few markers, MAP under a motion prior.
-#   motionprior-reconstruct input=clip.bvh prior=fa data=walking         # markers synthesised from a clip, scored against it
+#   motionprior-reconstruct input=clip.bvh prior=fa data=walking      (markers from a clip, scored)
 #   motionprior-reconstruct input=clip.bvh dropout=0.2 burst_frames=12 noise_cm=0.5 video=true
-#   motionprior-reconstruct markers=take.csv prior_file=runs/priors/fa-walking-self/prior.pt skeleton=subject.bvh
+#   motionprior-reconstruct markers=take.csv prior_file=runs/priors/fa-walking-self/prior.pt \
+#       skeleton=subject.bvh
 #   motionprior-reconstruct markers=take.npz reference=take.bvh markerset=full18 recon=gn
 # Writes into `out`: reconstruction.bvh (canonical body), reconstruction_native.bvh (input= on a
 # known rig), metrics.json (when there is a reference), reconstruction.gif (video=true).
@@ -13,29 +14,34 @@ defaults:
   - paths: default
   - _self_
 
-input: null             # a motion file (.bvh, .amc): markers are synthesised from it, the result scored
+# -- the input: exactly one of input= and markers=
+input: null             # a motion file (.bvh, .amc): markers synthesised from it, result scored
 asf: null               # the .asf of an .amc input (default: the catalog's, or the one beside it)
-rig: null               # rig label of the motion files given (default: the catalog's, or detected)
+rig_label: null         # conf/rig/<label>.yaml of the motion files (default: catalog's, or detected)
 fps: null               # rate of an input= motion (default: the prior's data rate)
 markers: null           # a marker recording (.csv, .npz; format in motionprior/recording.py)
 markers_up: y           # up axis of the recording's world: y (as motionprior writes), or z
 reference: null         # with markers=: a motion file of the same take, to score against
 skeleton: null          # a motion file of the subject, for its bone lengths (default: input's or
                         # reference's; else a template body scaled to the recorded markers)
-prior_file: null        # a saved prior (motionprior-fit's prior.pt, featurizer.json beside it)
+max_seconds: null       # reconstruct only the first seconds
+orientations: true      # use marker orientations (synthesised; a recording's when it has them)
+noise_cm: 0.0           # corrupt the markers: position noise (std, cm)
+noise_deg: 0.0          # ... orientation noise (std of the angle, degrees)
+dropout: 0.0            # ... fraction of samples removed
+burst_frames: 1         # ... in bursts of this many frames
+seed: 0
+
+# -- the prior: a saved one, or fitted (and cached in paths.cache) on catalog clips
+prior_file: null        # motionprior-fit's prior.pt (featurizer.json beside it)
 train:                  # without prior_file: data.category's clips (data.db=self) or all (whole)
   skeleton: null        # only clips of this rig label (a smaller, faster fit)
   limit: null           # at most this many clips
   exclude: []           # clip keys held out; the input's / reference's own clip always is
-max_seconds: null       # reconstruct only the first seconds
-orientations: true      # markers give orientation too (synthesised ones; a recording's if it has them)
-noise_cm: 0.0           # synthesised markers: position noise (std, cm)
-noise_deg: 0.0          # ... orientation noise (std of the angle, degrees)
-dropout: 0.0            # ... fraction of samples missing
-burst_frames: 1         # ... in bursts of this many frames
-seed: 0
+
+# -- output
 threads: null           # torch threads (null: torch's default)
-video: false            # also reconstruction.gif (reference vs reconstruction, or with the markers)
+video: false            # also reconstruction.gif (reference vs reconstruction, or with markers)
 video_seconds: 10.0     # ... of at most this many seconds
 progress: true
 out: ${paths.runs}/reconstruct/${now:%Y-%m-%d_%H-%M-%S}

@@ -1,0 +1,120 @@
+"""Write a marker recording (CSV or NPZ) from a catalog clip, as a capture system would give it.
+
+    python examples/make_recording.py --clip <catalog key> --out take.csv
+    python examples/make_recording.py --category walking --index 3 --fps 30 --seconds 4 \
+        --dropout 0.2 --burst 12 --out take.npz
+
+The clip is loaded as the catalog gives it (retargeted to the canonical body, resampled to
+--fps), its --markerset markers synthesised (positions only unless --orientations), and about
+--dropout of the samples removed (NaN) in bursts of --burst frames per marker
+(`motionprior.evaluation.corruption.burst_mask`). Hold the clip out of the prior you
+reconstruct it with: `motionprior-reconstruct markers=take.csv reference=<the clip's file>`
+holds out a catalog clip given as reference (or pass `train.exclude=[<key>]`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from motionprior.catalog import Catalog
+from motionprior.evaluation.corruption import burst_mask
+from motionprior.markers import load_markerset, synthesize_markers
+from motionprior.paths import default_data_root
+from motionprior.recording import Recording, write_recording
+
+
+def make_recording(
+    catalog: Catalog,
+    key: str,
+    *,
+    markerset: str = "sparse6",
+    fps: float | None = None,
+    seconds: float | None = None,
+    dropout: float = 0.0,
+    burst: int = 1,
+    orientations: bool = False,
+    noise_cm: float = 0.0,
+    seed: int = 0,
+) -> Recording:
+    """The recording of catalog clip `key`: (T, M, 3) positions [and (T, M, 3, 3) rotations],
+    NaN in bursts over about `dropout` of the samples (position and orientation together)."""
+    clip = next((c for c in catalog.clips if c.key == key), None)
+    if clip is None:
+        raise KeyError(f"no clip {key!r} in the catalog at {catalog.root}")
+    motion = catalog.load(clip, fps=fps)
+    if seconds:
+        motion = motion.slice(0, max(1, int(round(seconds * motion.fps))))
+    ms = load_markerset(markerset)
+    pos, rot = synthesize_markers(motion, ms)
+    rng = np.random.default_rng(seed)
+    if noise_cm:
+        pos = pos + rng.normal(scale=noise_cm / 100.0, size=pos.shape)
+    rot = rot if orientations else None
+    if dropout:
+        missing = burst_mask(pos.shape[0], pos.shape[1], dropout, burst, rng)
+        pos[missing] = np.nan
+        if rot is not None:
+            rot[missing] = np.nan
+    return Recording(pos, rot, ms.names, motion.fps)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", default=str(default_data_root()), help="data root (catalog.csv)")
+    pick = ap.add_mutually_exclusive_group(required=True)
+    pick.add_argument("--clip", help="catalog key of the clip (path without extension)")
+    pick.add_argument("--category", help="take the --index-th clip of this category")
+    ap.add_argument("--skeleton", help="with --category: only clips of this rig label")
+    ap.add_argument("--index", type=int, default=0)
+    ap.add_argument("--markerset", default="sparse6")
+    ap.add_argument("--fps", type=float, default=None, help="resample (default: the clip's)")
+    ap.add_argument("--seconds", type=float, default=None, help="only the first seconds")
+    ap.add_argument("--dropout", type=float, default=0.0, help="fraction of samples missing")
+    ap.add_argument("--burst", type=int, default=1, help="missing in bursts of this many frames")
+    ap.add_argument("--orientations", action="store_true", help="also write quaternions")
+    ap.add_argument("--noise-cm", type=float, default=0.0, help="position noise (std, cm)")
+    ap.add_argument("--units", default="m", choices=["m", "cm", "mm"])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", required=True, help="output .csv or .npz")
+    args = ap.parse_args(argv)
+    try:
+        cat = Catalog.read(args.data)
+        if args.clip:
+            key = args.clip
+        else:
+            clips = cat.select(category=args.category, skeleton=args.skeleton).clips
+            if not 0 <= args.index < len(clips):
+                raise KeyError(f"--index {args.index}: {len(clips)} clips match")
+            key = clips[args.index].key
+        rec = make_recording(
+            cat,
+            key,
+            markerset=args.markerset,
+            fps=args.fps,
+            seconds=args.seconds,
+            dropout=args.dropout,
+            burst=args.burst,
+            orientations=args.orientations,
+            noise_cm=args.noise_cm,
+            seed=args.seed,
+        )
+        path = write_recording(rec, args.out, units=args.units)
+    except (KeyError, ValueError, FileNotFoundError) as e:
+        msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
+        print(f"make_recording: error: {msg}", file=sys.stderr)
+        return 2
+    clip = next(c for c in cat.clips if c.key == key)
+    print(
+        f"wrote {path}: {rec.num_frames} frames at {rec.fps:g} fps, {rec.num_markers} "
+        f"{args.markerset} markers, {100 * rec.missing().mean():.1f}% of samples missing"
+    )
+    print(f"clip {key}  (file {Path(cat.root) / clip.path})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
