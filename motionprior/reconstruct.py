@@ -35,8 +35,8 @@ from motionprior.skeleton import Skeleton
 class ReconConfig:
     """Solver settings (conf/recon/*.yaml)."""
 
-    sigma_p: float = 0.01  # marker position noise, metres
-    sigma_r: float = 0.1  # marker orientation noise, radians
+    sigma_p: float = 0.002  # marker position noise, metres
+    sigma_r: float = 0.005  # marker orientation noise, radians
     window: int = 1  # m: previous poses in the prior's window
     prior_weight: float = 1.0
     use_orientation: bool = True

@@ -1,8 +1,8 @@
 # @package recon
 # MAP reconstruction (paper sec. 4.2): per frame, L-BFGS (strong Wolfe) on
 # E_lik(markers) + E_prior(window), warm-started from the previous frame.
-sigma_p: 0.01          # marker position noise, metres
-sigma_r: 0.05          # marker orientation noise, radians
+sigma_p: 0.002         # marker position noise, metres (synthetic markers are exact)
+sigma_r: 0.005         # marker orientation noise, radians (0.3 deg)
 window: 1              # m: previous poses in the prior's window
 prior_weight: 1.0
 use_orientation: true
