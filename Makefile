@@ -29,13 +29,25 @@ bench: install
 
 # The paper's evaluation. Both tables come from one sweep (runs/paper): table2 runs its full18
 # jobs, table3 all of them (full18 for the ratio); finished jobs are skipped on a rerun.
+# The self- and whole-database halves fit disjoint priors, so they run side by side (one
+# thread each, one per core); each half's log goes to runs/paper-<db>.log.
+PAPER := $(VENV)/bin/motionprior-eval experiment=paper eval.progress=false
+
 table2: install
-	$(VENV)/bin/motionprior-eval experiment=paper hydra.sweeper.params.markerset=full18
+	$(MAKE) -j2 paper-full18-self paper-full18-whole
 	$(VENV)/bin/motionprior-tables runs/paper --table 2
 
 table3: install
-	$(VENV)/bin/motionprior-eval experiment=paper
+	$(MAKE) -j2 paper-all-self paper-all-whole
 	$(VENV)/bin/motionprior-tables runs/paper --table 3
+
+paper-full18-%:
+	@mkdir -p runs
+	$(PAPER) hydra.sweeper.params.markerset=full18 hydra.sweeper.params.data.db=$* > runs/paper-$*.log 2>&1
+
+paper-all-%:
+	@mkdir -p runs
+	$(PAPER) hydra.sweeper.params.data.db=$* > runs/paper-$*.log 2>&1
 
 # Same pipeline, small subset (CI).
 smoke: install

@@ -2,9 +2,9 @@
 
 A fold's prior depends on: the prior's config (family, K, d, reg_covar, tol, max_iter, seed),
 the exact training clips (keys and content hashes), how windows are made (fps, window m,
-stride, cap) and the library version. The key is a hash of all of it; the prior file and its
-featurizer/metadata JSON are written to temporary names and renamed, so an interrupted fit
-never leaves a file that looks finished.
+stride, cap) and the source code that fits it. The key is a hash of all of it; the prior
+file and its featurizer/metadata JSON are written to temporary names and renamed, so an
+interrupted fit never leaves a file that looks finished.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import json
 import os
 import time
 from collections.abc import Callable, Sequence
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,20 @@ def training_windows(
     return X
 
 
+@lru_cache(maxsize=1)
+def _code_hash() -> str:
+    """Hash of the source that fits a prior (the priors package and the featurizer) and of
+    what the training motions depend on: editing any of it invalidates cached priors."""
+    import motionprior
+    from motionprior.dataset import _code_hash as motion_code
+
+    root = Path(motionprior.__file__).parent
+    h = hashlib.sha1(motion_code().encode())
+    for path in sorted((root / "priors").glob("*.py")) + [root / "features.py"]:
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
 def prior_key(prior_cfg: dict, clips: Sequence[Clip], data_cfg: dict) -> str:
     blob = json.dumps(
         {
@@ -50,6 +65,7 @@ def prior_key(prior_cfg: dict, clips: Sequence[Clip], data_cfg: dict) -> str:
             "clips": sorted(f"{c.key}:{c.sha256 or c.frames}" for c in clips),
             "data": data_cfg,
             "version": __version__,
+            "code": _code_hash(),
         },
         sort_keys=True,
     )
