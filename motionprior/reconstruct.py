@@ -143,7 +143,7 @@ class FrameEnergy(nn.Module):
             )
             if prior is not None:
                 x = pose_vector(q, roma.rotvec_to_rotmat(q[:, 3:6]))
-                e = e - cfg.prior_weight * prior.log_prob(torch.cat([x, history], dim=1))
+                e = e - cfg.prior_weight * _log_prob(prior, torch.cat([x, history], dim=1), rows)
             return e
         local = self.rotations(q)
         pos, rot = self.r.fk(q[:, :3], local, offsets)
@@ -154,22 +154,48 @@ class FrameEnergy(nn.Module):
             e = e + (weight * dev.square().sum(-1)).sum(-1) / (2 * cfg.sigma_r**2)
         if prior is not None:
             window = torch.cat([self.pose(q, local), history], dim=1)
-            e = e - cfg.prior_weight * prior.log_prob(window)
+            e = e - cfg.prior_weight * _log_prob(prior, window, rows)
         return e
+
+
+class GroupedPrior(nn.Module):
+    """Several priors over the same windows, one per group of rows (e.g. one per fold).
+
+    groups: (B,) group of each sequence. log_prob(X (R, D), rows (R,) or None) evaluates every
+    row with its own group's prior: one call per group present, so a batch can mix folds.
+    """
+
+    def __init__(self, priors: list[nn.Module], groups: torch.Tensor):
+        super().__init__()
+        self.group_priors = priors
+        self.groups = groups
+
+    def log_prob(self, X: torch.Tensor, rows: torch.Tensor | None = None) -> torch.Tensor:
+        if len(self.group_priors) == 1:
+            return self.group_priors[0].log_prob(X)
+        g = self.groups if rows is None else self.groups[rows]
+        parts, order = [], []
+        for gid in torch.unique(g).tolist():
+            idx = (g == gid).nonzero().squeeze(1)
+            parts.append(self.group_priors[gid].log_prob(X[idx]))
+            order.append(idx)
+        return torch.cat(parts)[torch.argsort(torch.cat(order))]  # back to row order
 
 
 class Reconstructor:
     """Reconstruct canonical-body motions from marker sequences with a prior over pose windows.
 
     featurizer: which joints move (the unknowns) and what the rest are fixed to.
-    prior:      a fitted prior over windows of (window + 1) * featurizer.dim values, or None.
+    prior:      a fitted prior over windows of (window + 1) * featurizer.dim values, or None;
+                or a list of them, one per group of sequences (`start(..., groups)`), so that
+                sequences with different priors (the folds of an evaluation) share one batch.
     markerset:  the markers the input gives (resolved on the canonical skeleton).
     """
 
     def __init__(
         self,
         featurizer: PoseFeaturizer,
-        prior: nn.Module | None,
+        prior: nn.Module | list[nn.Module] | None,
         markerset: Markerset,
         skeleton: Skeleton,
         config: ReconConfig | None = None,
@@ -183,17 +209,23 @@ class Reconstructor:
         self.marker_layer = markerset.resolve(skeleton).to(self.device)
         D = featurizer.dim
         m = self.config.window
-        self.priors: list[nn.Module | None] = [None] * (m + 1)
-        if prior is not None:
-            prior = prior.to(self.device)
-            n = getattr(prior, "n_features", None)
+        group_priors = [] if prior is None else prior if isinstance(prior, list) else [prior]
+        # by_history[g][k]: group g's prior over windows with k previous poses; the first frames
+        # (older poses do not exist yet) use its exact marginals
+        self.by_history: list[list[nn.Module]] = []
+        for p in group_priors:
+            p = p.to(self.device)
+            n = getattr(p, "n_features", None)
             if n is not None and n != (m + 1) * D:
                 raise ValueError(
                     f"prior is over {n} values; windows of {m + 1} poses of {D} need {(m + 1) * D}"
                 )
-            # exact marginals for the first frames, whose older poses do not exist yet
-            self.priors = [prior.marginal(list(range((k + 1) * D))) for k in range(m)] + [prior]
-        self.prior = prior
+            self.by_history.append([p.marginal(list(range((k + 1) * D))) for k in range(m)] + [p])
+        self.group_priors = [h[-1] for h in self.by_history]
+        self.prior = self.group_priors[0] if self.group_priors else None
+        self.priors: list[nn.Module | None] = (
+            self.by_history[0] if self.by_history else [None] * (m + 1)
+        )
         self.n_q = 6 + 3 * len(featurizer.moving)
 
     # -- initial guess -------------------------------------------------------------------------
@@ -205,7 +237,11 @@ class Reconstructor:
         return self.initial_q_from(torch.nan_to_num(pos0), rot0, missing)
 
     def initial_q_from(
-        self, pos0: torch.Tensor, rot0: torch.Tensor | None, missing: torch.Tensor
+        self,
+        pos0: torch.Tensor,
+        rot0: torch.Tensor | None,
+        missing: torch.Tensor,
+        groups: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """(B, n_q): root at the pelvis marker (or the markers' centroid), facing as the pelvis
         marker does, joints at the prior's most likely component mean (zero without a prior)."""
@@ -224,20 +260,23 @@ class Reconstructor:
             ok = ~missing[:, i]
             if ok.any():
                 q[ok, 3:6] = so3_log(rot0[ok, i])
-        if self.prior is not None:
-            mean = self.prior.means[torch.argmax(self.prior.weights)][: self.featurizer.dim]
-            q[:, 6:] = mean[3:].to(self.dtype)
+        if self.group_priors:
+            means = torch.stack(
+                [p.means[torch.argmax(p.weights)][: self.featurizer.dim] for p in self.group_priors]
+            )  # each group's most likely component mean
+            g = torch.zeros(B, dtype=torch.long, device=q.device) if groups is None else groups
+            q[:, 6:] = means[g, 3:].to(self.dtype)
         return q
 
     # -- the solve ----------------------------------------------------------------------------
-    def start(self, skeletons: list[Skeleton]) -> FrameSolver:
+    def start(self, skeletons: list[Skeleton], groups: list[int] | None = None) -> FrameSolver:
         """A FrameSolver for len(skeletons) sequences, to feed one frame at a time."""
-        return FrameSolver(self, skeletons)
+        return FrameSolver(self, skeletons, groups)
 
-    def reconstruct(self, seq: Sequences) -> Reconstruction:
-        """Reconstruct every frame of every sequence of the batch."""
+    def reconstruct(self, seq: Sequences, groups: list[int] | None = None) -> Reconstruction:
+        """Reconstruct every frame of every sequence of the batch (row b with prior groups[b])."""
         B, T = seq.positions.shape[:2]
-        solver = FrameSolver(self, seq.skeletons)
+        solver = FrameSolver(self, seq.skeletons, groups)
         q_out = torch.zeros(B, T, self.n_q, dtype=self.dtype, device=self.device)
         pose_out = torch.zeros(B, T, self.featurizer.dim, dtype=self.dtype, device=self.device)
         iters = torch.zeros(B, T, dtype=torch.long)
@@ -274,10 +313,22 @@ class FrameSolver:
     the streaming API are both this loop.
     """
 
-    def __init__(self, reconstructor: Reconstructor, skeletons: list[Skeleton]):
+    def __init__(
+        self,
+        reconstructor: Reconstructor,
+        skeletons: list[Skeleton],
+        groups: list[int] | None = None,
+    ):
         self.r = reconstructor
         self.energy = FrameEnergy(reconstructor, skeletons)
         self.B = len(skeletons)
+        n_groups = max(1, len(reconstructor.by_history))
+        groups = [0] * self.B if groups is None else list(groups)
+        if len(groups) != self.B or any(not 0 <= g < n_groups for g in groups):
+            raise ValueError(
+                f"groups must give each of the {self.B} sequences a prior in 0..{n_groups - 1}"
+            )
+        self.groups = torch.as_tensor(groups, device=reconstructor.device)
         self.reset()
 
     def reset(self) -> None:
@@ -305,9 +356,11 @@ class FrameSolver:
             if k
             else torch.zeros(self.B, 0, dtype=r.dtype, device=r.device)
         )
-        prior = r.priors[k] if r.prior is not None else None
+        prior = None
+        if r.by_history:
+            prior = GroupedPrior([h[k] for h in r.by_history], self.groups)
         if self.q_last is None:
-            q = r.initial_q_from(c_pos, c_rot, missing)
+            q = r.initial_q_from(c_pos, c_rot, missing, self.groups)
         else:
             q = self.q_last.clone()
             if cfg.extrapolate and self.q_before is not None:
@@ -342,6 +395,12 @@ class FrameSolver:
         self.max_iter_next = cfg.max_iter
         self.t += 1
         return FrameResult(q_t, pose, local, res.n_iter.cpu(), res.f.detach().cpu())
+
+
+def _log_prob(prior: nn.Module, window: torch.Tensor, rows: torch.Tensor | None) -> torch.Tensor:
+    if isinstance(prior, GroupedPrior):
+        return prior.log_prob(window, rows)
+    return prior.log_prob(window)
 
 
 def _solve(solver: str, objective, x0: torch.Tensor, **kw):

@@ -159,3 +159,23 @@ def test_batched_sequences_match_one_by_one(walks):
                 )
                 # the loose default tolerances fix each answer to ~0.5 deg only (solver path)
                 assert abs(e1.rot_deg.mean() - e2.rot_deg.mean()) < 0.5
+
+
+def test_rows_with_different_priors_share_a_batch(walks):
+    """The folds of an evaluation share one batch: each row uses its own group's prior."""
+    feat, prior_a, test, ms, seq = frame_problem(walks, "sparse6", B=2)
+    seq.positions, seq.rotations = seq.positions[:, :8], seq.rotations[:, :8]
+    X = torch.randn(500, prior_a.n_features, dtype=torch.float64) * 0.3
+    prior_b = build_prior("isotropic", n_components=3, seed=0).fit(X)
+    short = ReconConfig(tolerance_grad=1e-9, tolerance_change=1e-12, max_iter=3, first_max_iter=5)
+    both = Reconstructor(feat, [prior_a, prior_b], ms, test.skeleton, short)
+    mixed = both.reconstruct(seq, groups=[1, 0])
+    for b, prior in [(0, prior_b), (1, prior_a)]:
+        alone = Reconstructor(feat, prior, ms, test.skeleton, short).reconstruct(
+            sequences_from_markers(
+                [test.skeleton], [seq.positions[b].numpy()], [seq.rotations[b].numpy()]
+            )
+        )
+        assert torch.allclose(mixed.local_rotations[b], alone.local_rotations[0], atol=1e-8)
+    with pytest.raises(ValueError, match="groups"):
+        both.reconstruct(seq, groups=[0, 2])

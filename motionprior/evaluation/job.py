@@ -27,7 +27,7 @@ from motionprior.catalog import Catalog
 from motionprior.dataset import load_canonical
 from motionprior.evaluation.corruption import corrupt_markers
 from motionprior.evaluation.lightning_module import (
-    FoldBatches,
+    LengthBatches,
     ReconstructionEvaluator,
     TestItem,
     TestSequences,
@@ -35,6 +35,7 @@ from motionprior.evaluation.lightning_module import (
 )
 from motionprior.evaluation.prior_cache import fit_or_load
 from motionprior.evaluation.protocol import make_splits
+from motionprior.features import PoseFeaturizer
 from motionprior.markers import markerset_from_dict, synthesize_markers
 from motionprior.reconstruct import ReconConfig, Reconstructor
 
@@ -88,11 +89,21 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
     markerset = markerset_from_dict(OmegaConf.to_container(cfg.markerset, resolve=True))
     recon_cfg = ReconConfig(**OmegaConf.to_container(cfg.recon, resolve=True))
     rng = np.random.default_rng(cfg.eval.seed)
-    reconstructors, items, folds_info = {}, [], []
-    for split in splits:
-        prior, feat, info = fit_or_load(
-            prior_config(cfg), split.train, load, data_config(cfg), cache / "priors"
+    # One pose layout for the job (the joints that move anywhere in its training clips), so that
+    # all folds' sequences can be reconstructed in one batch, each row with its fold's prior.
+    pool = {c.key: c for s in splits for c in s.train}
+    feat = PoseFeaturizer.fit(load(list(pool.values())))
+    priors, items, folds_info = [], [], []
+    for g, split in enumerate(splits):
+        prior, _, info = fit_or_load(
+            prior_config(cfg),
+            split.train,
+            load,
+            data_config(cfg),
+            cache / "priors",
+            featurizer=feat,
         )
+        priors.append(prior)
         folds_info.append({"fold": split.fold, "test": [c.key for c in split.test], **info})
         for ref in load(split.test):
             if cfg.eval.max_test_seconds:
@@ -107,13 +118,15 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
                 burst_frames=cfg.eval.burst_frames,
                 rng=rng,
             )
-            items.append(TestItem(split.fold, ref, pos, rot))
-        reconstructors[split.fold] = Reconstructor(
-            feat, prior, markerset, items[-1].reference.skeleton, recon_cfg
-        )
-    # every fold's featurizer moves the same canonical joints when data allow; the summary
-    # averages over joints any fold reconstructs (the root's tilt is reported apart)
-    moving = sorted(set().union(*(r.featurizer.moving for r in reconstructors.values())))
+            items.append(TestItem(g, ref, pos, rot))
+    reconstructor = Reconstructor(
+        feat,
+        None if priors[0] is None else priors,
+        markerset,
+        items[-1].reference.skeleton,
+        recon_cfg,
+    )
+    moving = list(feat.moving)  # the rotation error averages over these (the root tilt apart)
     hparams = {
         "prior": cfg.prior.name,
         "n_components": cfg.prior.get("n_components", 0),
@@ -128,11 +141,11 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
         "dropout": cfg.eval.dropout,
     }
     module = ReconstructionEvaluator(
-        reconstructors, list(canonical.JOINTS), moving, hparams, cfg.eval.figures, cfg.eval.video
+        reconstructor, list(canonical.JOINTS), moving, hparams, cfg.eval.figures, cfg.eval.video
     )
     loader = DataLoader(
         TestSequences(items),
-        batch_sampler=FoldBatches(items, cfg.eval.batch_size),
+        batch_sampler=LengthBatches(items, cfg.eval.batch_size),
         collate_fn=collate,
     )
     logger = TensorBoardLogger(str(out), name="tb", version="", default_hp_metric=False)

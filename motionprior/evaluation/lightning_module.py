@@ -19,7 +19,7 @@ from motionprior.reconstruct import Reconstructor, sequences_from_markers
 
 @dataclass
 class TestItem:
-    fold: int
+    fold: int  # index of the fold's prior in the Reconstructor's list
     reference: Motion  # canonical reference motion
     positions: np.ndarray  # (T, M, 3) marker input, NaN where missing
     rotations: np.ndarray | None  # (T, M, 3, 3)
@@ -36,17 +36,13 @@ class TestSequences(Dataset):
         return self.items[i]
 
 
-class FoldBatches(Sampler[list[int]]):
-    """Batches of up to `batch_size` sequences of one fold, of similar lengths (less padding)."""
+class LengthBatches(Sampler[list[int]]):
+    """Batches of up to `batch_size` sequences of similar lengths (less padding), mixing folds:
+    each row is solved with its own fold's prior."""
 
     def __init__(self, items: list[TestItem], batch_size: int):
-        self.batches: list[list[int]] = []
-        for fold in sorted({it.fold for it in items}):
-            idx = sorted(
-                (i for i, it in enumerate(items) if it.fold == fold),
-                key=lambda i: -items[i].positions.shape[0],
-            )
-            self.batches += [idx[s : s + batch_size] for s in range(0, len(idx), batch_size)]
+        idx = sorted(range(len(items)), key=lambda i: -items[i].positions.shape[0])
+        self.batches = [idx[s : s + batch_size] for s in range(0, len(idx), batch_size)]
 
     def __iter__(self) -> Iterator[list[int]]:
         return iter(self.batches)
@@ -62,13 +58,13 @@ def collate(items: list[TestItem]) -> list[TestItem]:
 class ReconstructionEvaluator(L.LightningModule):
     """Test-only module: reconstructs batches and accumulates SequenceErrors.
 
-    reconstructors: fold -> Reconstructor (each fold has its own prior).
+    reconstructor:  holds every fold's prior; a batch row uses its item's fold.
     summary_joints: the joints the rotation error averages over.
     """
 
     def __init__(
         self,
-        reconstructors: dict[int, Reconstructor],
+        reconstructor: Reconstructor,
         joint_names: list[str],
         summary_joints: list[int],
         hparams: dict,
@@ -76,7 +72,7 @@ class ReconstructionEvaluator(L.LightningModule):
         video: bool = False,
     ):
         super().__init__()
-        self.reconstructors = reconstructors
+        self.reconstructor = reconstructor
         self.joint_names = joint_names
         self.summary_joints = summary_joints
         self.run_hparams = hparams
@@ -90,7 +86,7 @@ class ReconstructionEvaluator(L.LightningModule):
     def test_step(self, batch: list[TestItem], batch_idx: int) -> None:
         import time
 
-        rec = self.reconstructors[batch[0].fold]
+        rec = self.reconstructor
         seq = sequences_from_markers(
             [it.reference.skeleton for it in batch],
             [it.positions for it in batch],
@@ -98,8 +94,9 @@ class ReconstructionEvaluator(L.LightningModule):
             [it.reference.name for it in batch],
         )
         t0 = time.perf_counter()
+        groups = [it.fold for it in batch] if rec.group_priors else None
         with torch.enable_grad():
-            out = rec.reconstruct(seq)
+            out = rec.reconstruct(seq, groups)
         self.solver_stats["seconds"] += time.perf_counter() - t0
         errs = []
         for b, item in enumerate(batch):

@@ -79,15 +79,18 @@ def fit_or_load(
     data_cfg: dict,
     cache_dir: str | os.PathLike,
     on_iteration: Callable[[int, float], None] | None = None,
+    featurizer: PoseFeaturizer | None = None,
 ) -> tuple[torch.nn.Module | None, PoseFeaturizer, dict]:
     """The fold's (prior, featurizer, info); fitted and cached unless already in the cache.
 
-    prior_cfg: {"name": ..., **options} or None (no prior: only the featurizer is built).
-    data_cfg:  {"window", "stride", "max_windows", "fps", "seed"}.
+    prior_cfg:  {"name": ..., **options} or None (no prior: only the featurizer is built).
+    data_cfg:   {"window", "stride", "max_windows", "fps", "seed"}.
+    featurizer: a fixed pose layout to fit on (default: fitted on these clips' motions).
     """
     cache = Path(cache_dir)
     cache.mkdir(parents=True, exist_ok=True)
-    key = prior_key(prior_cfg or {"name": "none"}, clips, data_cfg)
+    layout = {} if featurizer is None else {"featurizer": featurizer.state_dict()["moving"]}
+    key = prior_key(prior_cfg or {"name": "none"}, clips, {**data_cfg, **layout})
     meta_path, prior_path = cache / f"{key}.json", cache / f"{key}.prior"
     if meta_path.exists() and (prior_cfg is None or prior_path.exists()):
         meta = json.loads(meta_path.read_text())
@@ -96,7 +99,7 @@ def fit_or_load(
         return prior, feat, {**meta["info"], "cached": True, "key": key}
 
     motions = load_motions(clips)
-    feat = PoseFeaturizer.fit(motions)
+    feat = featurizer or PoseFeaturizer.fit(motions)
     info: dict = {
         "train_clips": len(clips),
         "train_frames": int(sum(m.num_frames for m in motions)),
