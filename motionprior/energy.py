@@ -33,7 +33,7 @@ def skew(v: torch.Tensor) -> torch.Tensor:
 
 
 def right_jacobian(theta: torch.Tensor) -> torch.Tensor:
-    """(..., 3) rotation vectors -> (..., 3, 3) right Jacobians of SO(3): Exp(t + d) ~ Exp(t) Exp(J_r d)."""
+    """(..., 3) rotation vectors -> (..., 3, 3) right Jacobians: Exp(t + d) ~ Exp(t) Exp(J_r d)."""
     t2 = (theta * theta).sum(-1, keepdim=True).unsqueeze(-1)
     small = t2 < 1e-10
     t2s = torch.where(small, torch.ones_like(t2), t2)

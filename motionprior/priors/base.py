@@ -49,15 +49,15 @@ Cache = dict[str, torch.Tensor]
 
 
 def _normalize(lp: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """logsumexp over components and the responsibilities of joint log-probs lp (n, K), with a
-    single exp. Terms more than 230 nats under the row maximum are exactly 0 (they change
-    nothing in float64); left in, they underflow into denormals that make exp and every later
-    multiply 10-100x slower."""
-    top = lp.amax(1, keepdim=True)
+    """logsumexp over the last dim of joint log-probs lp (..., K) and the responsibilities, with a
+    single exp; differentiable. Terms more than 230 nats under the row maximum are set to exactly
+    0 (they change nothing in float64): torch.logsumexp / softmax would underflow them into
+    denormals, which make exp and every later multiply 10-100x slower on x86."""
+    top = lp.detach().amax(-1, keepdim=True)
     rel = lp - top
-    e = torch.exp(rel.clamp_min(LOG_RESP_FLOOR)).masked_fill_(rel < LOG_RESP_FLOOR, 0.0)
-    total = e.sum(1, keepdim=True)
-    return (top + total.log())[:, 0], e / total
+    e = torch.exp(rel.clamp_min(LOG_RESP_FLOOR)).masked_fill(rel < LOG_RESP_FLOOR, 0.0)
+    total = e.sum(-1, keepdim=True)
+    return (top + total.log()).squeeze(-1), e / total
 
 
 class _Worst:
@@ -79,7 +79,16 @@ class _Worst:
 
 
 class MixturePrior(nn.Module):
-    """Base class of the six priors; see the module docstring. Subclasses set `name`."""
+    """Base class of the six priors (see the module docstring); subclasses set `name`.
+
+    After fit: weights (K,), means (K, D), covariance_matrices() (K, D, D); history (mean
+    log-likelihood per pass, entry 0 = initialisation; k-subspaces: mean squared residual),
+    n_iter_, converged_, train_loglik_. Options: n_components K; reg_covar, the floor on every
+    variance (eigenvalue for `full`); tol, on the relative change of history; max_iter (0 = the
+    k-means initialisation only); seed (k-means++ and subsampling); chunk_size (rows per
+    E-step chunk, default ~8 MB of intermediates); kmeans_iter (Lloyd steps after k-means++);
+    init_max_points (rows the initialisation uses at most).
+    """
 
     name: ClassVar[str] = ""
     #: False when `history` holds an objective to minimise (k-subspaces), not a log-likelihood.
@@ -300,6 +309,8 @@ class MixturePrior(nn.Module):
         """(N, K) log pi_k + log N(x_n | mu_k, Sigma_k), in X's dtype and device."""
         X, lead = self._eval_input(X)
         c = self._cached(X.dtype, X.device)
+        if X.shape[0] == 0:
+            return X.new_zeros(*lead, self.n_components)
         out = [
             self._component_log_prob(X[sl] - c["shift"], c)[0] + c["log_weights"]
             for sl in chunks(X.shape[0], self._chunk(X.shape[1]))
@@ -312,11 +323,11 @@ class MixturePrior(nn.Module):
         Differentiable w.r.t. X; computed in X's dtype on X's device. NaN in X propagates (no
         check here: this is the inner loop of MAP reconstruction).
         """
-        return torch.logsumexp(self.joint_log_prob(X), dim=-1)
+        return _normalize(self.joint_log_prob(X))[0]
 
     def responsibilities(self, X: torch.Tensor) -> torch.Tensor:
         """(N, K) posterior component probabilities p(k | x_n)."""
-        return torch.softmax(self.joint_log_prob(X), dim=-1)
+        return _normalize(self.joint_log_prob(X))[1]
 
     def score(self, X: torch.Tensor) -> float:
         """Mean log-likelihood of the rows of X (higher is better; for held-out model selection)."""
@@ -425,7 +436,7 @@ class MixturePrior(nn.Module):
         total = torch.zeros((), dtype=F64, device=X.device)
         for sl in chunks(X.shape[0], chunk):
             lpk, _ = self._component_log_prob(X[sl].to(F64) - c["shift"], c)
-            total += torch.logsumexp(lpk + c["log_weights"], 1).sum()
+            total += _normalize(lpk + c["log_weights"])[0].sum()
         return float(total) / X.shape[0]
 
     def _record(self, it: int, value: float, cb: Callable[[int, float], None] | None) -> None:
