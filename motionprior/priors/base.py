@@ -43,19 +43,26 @@ from motionprior.priors.validation import (
 
 F64 = torch.float64
 LOG_2PI = math.log(2.0 * math.pi)
-LOG_RESP_FLOOR = -230.0  # see _normalize
 Stats = dict[str, torch.Tensor]
 Cache = dict[str, torch.Tensor]
 
 
+def _log_floor(dtype: torch.dtype) -> float:
+    """Log-ratio under which a mixture term is dropped: e^floor is far below the dtype's eps (so
+    dropping it changes no sum) and far above its smallest normal number (no denormals)."""
+    info = torch.finfo(dtype)
+    return max(math.log(info.eps) - 10.0, math.log(info.tiny) + 1.0)  # float64: -46, float32: -26
+
+
 def _normalize(lp: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """logsumexp over the last dim of joint log-probs lp (..., K) and the responsibilities, with a
-    single exp; differentiable. Terms more than 230 nats under the row maximum are set to exactly
-    0 (they change nothing in float64): torch.logsumexp / softmax would underflow them into
-    denormals, which make exp and every later multiply 10-100x slower on x86."""
+    single exp; differentiable. Terms more than |_log_floor| nats under the row maximum are set
+    to exactly 0: torch.logsumexp / softmax would underflow them into denormals, which make exp
+    and every later multiply 10-100x slower on x86."""
+    floor = _log_floor(lp.dtype)
     top = lp.detach().amax(-1, keepdim=True)
     rel = lp - top
-    e = torch.exp(rel.clamp_min(LOG_RESP_FLOOR)).masked_fill(rel < LOG_RESP_FLOOR, 0.0)
+    e = torch.exp(rel.clamp_min(floor)).masked_fill(rel < floor, 0.0)
     total = e.sum(-1, keepdim=True)
     return (top + total.log()).squeeze(-1), e / total
 
