@@ -43,11 +43,11 @@ table3: install
 
 paper-full18-%:
 	@mkdir -p runs
-	$(PAPER) hydra.sweeper.params.markerset=full18 hydra.sweeper.params.data.db=$* > runs/paper-$*.log 2>&1
+	$(PAPER) markerset=full18 data.db=$* > runs/paper-$*.log 2>&1
 
 paper-all-%:
 	@mkdir -p runs
-	$(PAPER) hydra.sweeper.params.data.db=$* > runs/paper-$*.log 2>&1
+	$(PAPER) data.db=$* > runs/paper-$*.log 2>&1
 
 # Same pipeline, small subset (CI).
 smoke: install
