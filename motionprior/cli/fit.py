@@ -42,13 +42,17 @@ def main(cfg: DictConfig) -> None:
     if cfg.prior.name == "none":
         raise SystemExit("motionprior-fit: prior=none has nothing to fit")
     writer = SummaryWriter(str(out / "tb"))
+    # k-subspaces records its own objective (mean squared residual) per iteration, the others
+    # their mean log-likelihood
+    tag = "fit/mean_sq_residual" if cfg.prior.name == "ksubspaces" else "fit/mean_loglik"
     print(
         f"fitting {cfg.prior.name} on {X.shape[0]} windows of {X.shape[1]} values "
         f"from {len(clips)} clips"
     )
     prior = build_prior(cfg.prior.name, **options).fit(
-        X, verbose=True, on_iteration=lambda it, v: writer.add_scalar("fit/mean_loglik", v, it)
+        X, verbose=True, on_iteration=lambda it, v: writer.add_scalar(tag, v, it)
     )
+    writer.add_scalar("fit/train_loglik", float(prior.train_loglik_), len(prior.history))
     writer.close()
     tmp = out / f".prior.pt.tmp{os.getpid()}"
     prior.save(tmp)
@@ -61,9 +65,10 @@ def main(cfg: DictConfig) -> None:
         "clips": [c.key for c in clips],
         "train_windows": int(X.shape[0]),
         "history": [float(v) for v in prior.history],
+        "train_loglik": float(prior.train_loglik_),
     }
     (out / "featurizer.json").write_text(json.dumps(meta, indent=1))
-    print(f"saved {out / 'prior.pt'} (final mean log-likelihood {prior.history[-1]:.3f})")
+    print(f"saved {out / 'prior.pt'} (training mean log-likelihood {prior.train_loglik_:.3f})")
 
 
 if __name__ == "__main__":

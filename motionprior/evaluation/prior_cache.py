@@ -121,7 +121,8 @@ def fit_or_load(
             fit_seconds=time.perf_counter() - t0,
             train_windows=int(X.shape[0]),
             dim=int(X.shape[1]),
-            train_loglik=float(prior.history[-1]) if prior.history else None,
+            # history is k-subspaces' own objective (its residual); this is a log-likelihood for all
+            train_loglik=float(prior.train_loglik_),
             n_iter=int(getattr(prior, "n_iter_", len(prior.history))),
         )
         tmp = prior_path.with_suffix(f".tmp{os.getpid()}")
