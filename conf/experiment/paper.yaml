@@ -15,9 +15,9 @@ hydra:
       data: walking,jumping,punching,golf
       data.db: self,whole
       prior: fa,ppca,ksubspaces,isotropic,diag,full,none
-# Held-out clips: up to 24 per category (spread over rigs), each cropped to its first 6 s; the
+# Held-out clips: up to 12 per category (spread over rigs), each cropped to its first 4 s; the
 # fold protocol is 5-fold (eval.folds=loo for the paper's leave-one-out, ~10x the fits).
 eval:
-  max_test_clips: 24
-  max_test_seconds: 6.0
+  max_test_clips: 12
+  max_test_seconds: 4.0
   threads: 1
