@@ -5,6 +5,10 @@
 # Rerunning skips finished jobs (their metrics.json exists): a killed sweep resumes.
 defaults:
   - override /prior: fa
+  # The MAP estimate by Gauss-Newton: on the same per-frame problems it ends within 0.1 nats of
+  # L-BFGS run to convergence, where default L-BFGS (20 iterations) stops ~90 nats short; 6x
+  # the throughput (bench/bench_gn.py, docs/results.md). recon=lbfgs remains the default.
+  - override /recon: gn
 hydra:
   mode: MULTIRUN
   sweep:
