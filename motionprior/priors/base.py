@@ -251,8 +251,42 @@ class MixturePrior(nn.Module):
         raise NotImplementedError
 
     def _copy_component(self, src: int, dst: int) -> None:
-        """Copy the covariance parameters of component src into dst (used for re-seeding)."""
-        raise NotImplementedError
+        """Copy the covariance parameters of component src into dst (used for re-seeding);
+        parameters without a leading (K,) axis are shared and stay as they are."""
+        k = self.n_components
+        rows = {}
+        for name in self.param_names:
+            value = self._buffers[name]
+            if value.dim() and value.shape[0] == k:
+                rows[name] = value.clone()
+                rows[name][dst] = value[src]
+        self._set(**rows)
+
+    def _set_components(self, active: torch.Tensor, **new: torch.Tensor) -> None:
+        """Set (K, ...) buffers from an M-step, keeping the old rows where `active` is false."""
+        keep = ~active
+        for name, value in new.items():
+            value[keep] = self._buffers[name][keep]
+        self._set(**new)
+
+    @classmethod
+    def from_params(
+        cls, weights: torch.Tensor, means: torch.Tensor, *params: torch.Tensor, **config: Any
+    ) -> MixturePrior:
+        """A fitted-looking prior from weights (K,), means (K, D) and the family's parameters
+        in the order of `param_names` (shapes in the family's docstring)."""
+        if len(params) != len(cls.param_names):
+            names = ", ".join(n.rstrip("_") for n in cls.param_names)
+            raise TypeError(f"{cls.__name__}.from_params takes weights, means, {names}")
+        buffers = dict(zip(cls.param_names, params, strict=True))
+        p = cls(n_components=int(weights.numel()), **cls._config_from_params(buffers), **config)
+        p._set(weights_=weights, means_=means, shift_=torch.zeros_like(means[0]), **buffers)
+        return p
+
+    @classmethod
+    def _config_from_params(cls, buffers: dict[str, torch.Tensor]) -> dict[str, Any]:
+        """Constructor arguments implied by the parameter shapes (e.g. latent_dim)."""
+        return {}
 
     def _covariance_diagonals(self) -> torch.Tensor | None:
         """(K, D) diagonals of the Sigma_k (collapse detection), or None if not applicable."""

@@ -22,17 +22,6 @@ class DiagonalPrior(MixturePrior):
         """(K, D) per-dimension variances of each component."""
         return self.variances_
 
-    @classmethod
-    def from_params(
-        cls, weights: torch.Tensor, means: torch.Tensor, variances: torch.Tensor, **config: Any
-    ) -> DiagonalPrior:
-        """A fitted-looking prior from explicit parameters (K,), (K, D), (K, D)."""
-        p = cls(n_components=int(weights.numel()), **config)
-        p._set(
-            weights_=weights, means_=means, shift_=torch.zeros_like(means[0]), variances_=variances
-        )
-        return p
-
     def _precompute(self) -> Cache:
         prec = 1.0 / self.variances_
         mt = self.means_ - self.shift_
@@ -69,18 +58,10 @@ class DiagonalPrior(MixturePrior):
         nk = s["counts"].clamp_min(1e-300)[:, None]
         mt = s["s1"].T / nk
         var = (s["s2"].T / nk - mt * mt).clamp_min(self.reg_covar)
-        keep = ~active
-        mean = mt + self.shift_
-        mean[keep], var[keep] = self.means_[keep], self.variances_[keep]
-        self._set(means_=mean, variances_=var)
+        self._set_components(active, means_=mt + self.shift_, variances_=var)
 
     def _init_from_moments(self, m: ClusterMoments) -> None:
         self._set(variances_=m.vars.clamp_min(self.reg_covar))
-
-    def _copy_component(self, src: int, dst: int) -> None:
-        v = self.variances_.clone()
-        v[dst] = v[src]
-        self._set(variances_=v)
 
     def _covariance_diagonals(self) -> torch.Tensor:
         return self.variances_

@@ -31,20 +31,6 @@ class FullPrior(MixturePrior):
     def covariances(self) -> torch.Tensor:
         return self.covariances_
 
-    @classmethod
-    def from_params(
-        cls, weights: torch.Tensor, means: torch.Tensor, covariances: torch.Tensor, **config: Any
-    ) -> FullPrior:
-        """A fitted-looking prior from explicit parameters (K,), (K, D), (K, D, D)."""
-        p = cls(n_components=int(weights.numel()), **config)
-        p._set(
-            weights_=weights,
-            means_=means,
-            shift_=torch.zeros_like(means[0]),
-            covariances_=covariances,
-        )
-        return p
-
     def _precompute(self) -> Cache:
         chol = torch.linalg.cholesky(self.covariances_)
         eye = torch.eye(chol.shape[-1], dtype=F64, device=chol.device).expand_as(chol)
@@ -98,18 +84,10 @@ class FullPrior(MixturePrior):
         delta = mt - c["means_c"]
         cov = s["scatter"] / nk[:, None, None] - delta[:, :, None] * delta[:, None, :]
         cov = floor_eigenvalues(cov, self.reg_covar)
-        keep = ~active
-        mean = mt + self.shift_
-        mean[keep], cov[keep] = self.means_[keep], self.covariances_[keep]
-        self._set(means_=mean, covariances_=cov)
+        self._set_components(active, means_=mt + self.shift_, covariances_=cov)
 
     def _init_from_moments(self, m: ClusterMoments) -> None:
         self._set(covariances_=floor_eigenvalues(m.covs, self.reg_covar))
-
-    def _copy_component(self, src: int, dst: int) -> None:
-        v = self.covariances_.clone()
-        v[dst] = v[src]
-        self._set(covariances_=v)
 
     def _covariance_diagonals(self) -> torch.Tensor:
         return torch.diagonal(self.covariances_, dim1=-2, dim2=-1)

@@ -22,17 +22,6 @@ class IsotropicPrior(MixturePrior):
         """(K,) sigma_k^2."""
         return self.variances_
 
-    @classmethod
-    def from_params(
-        cls, weights: torch.Tensor, means: torch.Tensor, variances: torch.Tensor, **config: Any
-    ) -> IsotropicPrior:
-        """A fitted-looking prior from explicit parameters (K,), (K, D), (K,)."""
-        p = cls(n_components=int(weights.numel()), **config)
-        p._set(
-            weights_=weights, means_=means, shift_=torch.zeros_like(means[0]), variances_=variances
-        )
-        return p
-
     def _precompute(self) -> Cache:
         mt = self.means_ - self.shift_
         d = mt.shape[1]
@@ -70,18 +59,10 @@ class IsotropicPrior(MixturePrior):
         mt = s["s1"].T / nk[:, None]
         d = mt.shape[1]
         var = ((s["s2"] / nk - (mt * mt).sum(1)) / d).clamp_min(self.reg_covar)
-        keep = ~active
-        mean = mt + self.shift_
-        mean[keep], var[keep] = self.means_[keep], self.variances_[keep]
-        self._set(means_=mean, variances_=var)
+        self._set_components(active, means_=mt + self.shift_, variances_=var)
 
     def _init_from_moments(self, m: ClusterMoments) -> None:
         self._set(variances_=m.vars.mean(1).clamp_min(self.reg_covar))
-
-    def _copy_component(self, src: int, dst: int) -> None:
-        v = self.variances_.clone()
-        v[dst] = v[src]
-        self._set(variances_=v)
 
     def _covariance_diagonals(self) -> torch.Tensor:
         return self.variances_[:, None].expand(-1, self.n_features)

@@ -155,11 +155,6 @@ class KSubspacesPrior(LowRankMixture):
         r2 = ((w[:, None] * top).sum() / self.latent_dim - s2).clamp_min(self.reg_covar)
         self._set(basis_=u, sigma2_=s2, rho2_=r2)
 
-    def _copy_component(self, src: int, dst: int) -> None:
-        b = self.basis_.clone()
-        b[dst] = b[src]
-        self._set(basis_=b)
-
     def _reseed(self, bad: list[int], counts: torch.Tensor, worst: _Worst, X: torch.Tensor) -> bool:
         done = super()._reseed(bad, counts, worst, X)
         self._update_weights(counts, X.shape[0])  # the base gave the new one a point's weight

@@ -48,6 +48,10 @@ class LowRankMixture(MixturePrior):
     def _lowrank(self) -> tuple[torch.Tensor, torch.Tensor]:
         raise NotImplementedError
 
+    @classmethod
+    def _config_from_params(cls, buffers: dict[str, torch.Tensor]) -> dict[str, Any]:
+        return {"latent_dim": int(buffers[cls.param_names[0]].shape[-1])}
+
     # ------------------------------------------------------------------ density
     def _precompute(self) -> Cache:
         lam, noise = self._lowrank()
@@ -189,3 +193,34 @@ class LowRankMixture(MixturePrior):
         """Free parameters of one D x d loading matrix modulo rotations of the latent space."""
         d_x, d = self.n_features, self.latent_dim
         return d_x * d - d * (d - 1) // 2
+
+
+class LatentFactorMixture(LowRankMixture):
+    """Base of fa and ppca: buffers loadings_ (K, D, d) and noise_ (the diagonal of Psi_k,
+    (K, D) for fa or (K,) sigma_k^2 for ppca), one EM that differs only in the noise update."""
+
+    param_names = ("loadings_", "noise_")
+
+    @property
+    def loadings(self) -> torch.Tensor:
+        """(K, D, d) factor loadings L_k."""
+        return self.loadings_
+
+    @property
+    def noise(self) -> torch.Tensor:
+        """(K, D) diagonal of Psi_k (fa) or (K,) sigma_k^2 (ppca)."""
+        return self.noise_
+
+    def _lowrank(self) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.loadings_, self.noise_
+
+    def _noise_update(self, s: Stats, resid: torch.Tensor, nk: torch.Tensor) -> torch.Tensor:
+        """The constrained maximiser of Psi_k given the residual sums (K, D) and counts (K,)."""
+        raise NotImplementedError
+
+    def _m_step(self, s: Stats, c: Cache, active: torch.Tensor) -> None:
+        lam, mt, resid = self._solve_loadings(s, c, active)
+        noise = self._noise_update(s, resid, s["counts"].clamp_min(1e-300))
+        self._set_components(
+            active, means_=mt + self.shift_, loadings_=lam, noise_=noise.clamp_min(self.reg_covar)
+        )
