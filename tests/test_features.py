@@ -12,7 +12,7 @@ from motionprior.features import PoseFeaturizer, windows
 
 
 @pytest.fixture(scope="module")
-def walks(data_dir):
+def mixed_walks(data_dir):
     cat = Catalog.read(data_dir)
     walking = cat.select(category="walking")
     clips = (
@@ -22,9 +22,9 @@ def walks(data_dir):
     return [cat.load(c, fps=60) for c in clips]
 
 
-def test_features_motion_features_is_exact(walks):
-    f = PoseFeaturizer.fit(walks)
-    for m in walks:
+def test_features_motion_features_is_exact(mixed_walks):
+    f = PoseFeaturizer.fit(mixed_walks)
+    for m in mixed_walks:
         feats = f.from_motion(m)
         back = f.to_motion(feats, m.skeleton, m.fps)
         again = f.from_motion(back)
@@ -35,10 +35,10 @@ def test_features_motion_features_is_exact(walks):
         assert np.abs(back.local_rotations - m.local_rotations).max() < 1e-9
 
 
-def test_heading_is_not_in_the_pose(walks):
+def test_heading_is_not_in_the_pose(mixed_walks):
     """Turning a motion about the vertical changes heading only, not the pose vectors."""
-    f = PoseFeaturizer.fit(walks)
-    m = walks[0]
+    f = PoseFeaturizer.fit(mixed_walks)
+    m = mixed_walks[0]
     turn = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])  # 90 deg about +Y
     rots = m.local_rotations.copy()
     rots[:, 0] = turn @ rots[:, 0]
@@ -49,7 +49,7 @@ def test_heading_is_not_in_the_pose(walks):
     assert torch.allclose(dh, torch.full_like(dh, np.pi / 2), atol=1e-9)
 
 
-def test_non_moving_joints_are_masked(walks, data_dir):
+def test_non_moving_joints_are_masked(mixed_walks, data_dir):
     """Neuron's rig has no toe joint: its canonical toes never move and are left out."""
     cat = Catalog.read(data_dir)
     golf = [cat.load(c, fps=60) for c in cat.select(skeleton="neuron-bvh-59").clips[:2]]
@@ -57,7 +57,7 @@ def test_non_moving_joints_are_masked(walks, data_dir):
     toes = {canonical.INDEX["l_toe"], canonical.INDEX["r_toe"]}
     assert not toes & set(f.moving)
     assert f.dim == 3 * (1 + len(f.moving)) == 3 * 20
-    f_all = PoseFeaturizer.fit(walks + golf)
+    f_all = PoseFeaturizer.fit(mixed_walks + golf)
     assert toes <= set(f_all.moving)  # CMU and Bandai move them
     x = f.from_motion(golf[0]).pose
     assert np.allclose(
@@ -76,9 +76,9 @@ def test_windows_stack_previous_poses():
     assert windows(x[:2], 2).shape == (0, 6)
 
 
-def test_decode_is_differentiable_and_batched(walks):
-    f = PoseFeaturizer.fit(walks)
-    x = f.from_motion(walks[0]).pose[:6].clone().reshape(2, 3, -1).requires_grad_(True)
+def test_decode_is_differentiable_and_batched(mixed_walks):
+    f = PoseFeaturizer.fit(mixed_walks)
+    x = f.from_motion(mixed_walks[0]).pose[:6].clone().reshape(2, 3, -1).requires_grad_(True)
     r = f.decode(x)
     assert r.shape == (2, 3, f.num_joints, 3, 3)
     r[..., 2, 1, 0].sum().backward()

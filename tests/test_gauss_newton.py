@@ -7,7 +7,6 @@ from __future__ import annotations
 import dataclasses
 import statistics
 import time
-import warnings
 
 import numpy as np
 import pytest
@@ -16,16 +15,12 @@ import torch
 import yaml
 
 from motionprior import gauss_newton as gn
-from motionprior.catalog import Catalog
-from motionprior.dataset import load_canonical
 from motionprior.energy import right_jacobian
 from motionprior.evaluation.metrics import sequence_errors
-from motionprior.evaluation.prior_cache import training_windows
-from motionprior.features import PoseFeaturizer
 from motionprior.markers import load_markerset, synthesize_markers
 from motionprior.optim import batched_lbfgs
 from motionprior.paths import config_dir
-from motionprior.priors import ConvergenceWarning, FactorAnalyzerPrior, build_prior
+from motionprior.priors import FactorAnalyzerPrior
 from motionprior.reconstruct import FrameEnergy, ReconConfig, Reconstructor, sequences_from_markers
 
 F64 = torch.float64
@@ -45,21 +40,6 @@ def one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(threads)
-
-
-@pytest.fixture(scope="module")
-def walks(data_dir, tmp_path_factory):
-    """Four CMU ASF walks at 60 Hz: three train a small prior, the fourth is held out."""
-    cat = Catalog.read(data_dir)
-    clips = cat.select(category="walking", skeleton="cmu-asf").clips[:4]
-    motions = load_canonical(cat, clips, 60, tmp_path_factory.mktemp("motions"), progress=False)
-    train, test = motions[1:], motions[0].slice(0, 90)
-    feat = PoseFeaturizer.fit(train)
-    X = training_windows(train, feat, window=1, stride=2)
-    with warnings.catch_warnings():  # 30 EM steps are enough for these tests
-        warnings.simplefilter("ignore", ConvergenceWarning)
-        prior = build_prior("fa", n_components=8, latent_dim=4, max_iter=30, seed=0).fit(X)
-    return feat, prior, test
 
 
 def true_q(feat, motion, frames) -> torch.Tensor:

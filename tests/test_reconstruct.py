@@ -7,28 +7,11 @@ import pytest
 import roma
 import torch
 
-from motionprior.catalog import Catalog
-from motionprior.dataset import load_canonical
 from motionprior.evaluation.metrics import sequence_errors
-from motionprior.evaluation.prior_cache import training_windows
-from motionprior.features import PoseFeaturizer
 from motionprior.markers import load_markerset, synthesize_markers
 from motionprior.optim import batched_lbfgs, lbfgs_each
 from motionprior.priors import build_prior
 from motionprior.reconstruct import FrameEnergy, ReconConfig, Reconstructor, sequences_from_markers
-
-
-@pytest.fixture(scope="module")
-def walks(data_dir, tmp_path_factory):
-    """Four CMU ASF walks at 60 Hz: three train a small prior, the fourth is held out."""
-    cat = Catalog.read(data_dir)
-    clips = cat.select(category="walking", skeleton="cmu-asf").clips[:4]
-    motions = load_canonical(cat, clips, 60, tmp_path_factory.mktemp("motions"), progress=False)
-    train, test = motions[1:], motions[0].slice(0, 90)
-    feat = PoseFeaturizer.fit(train)
-    X = training_windows(train, feat, window=1, stride=2)
-    prior = build_prior("fa", n_components=8, latent_dim=4, max_iter=30, seed=0).fit(X)
-    return feat, prior, test
 
 
 def frame_problem(walks, markerset: str, B: int = 3):
