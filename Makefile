@@ -54,13 +54,17 @@ smoke: install
 	$(VENV)/bin/motionprior-eval experiment=smoke eval.progress=false
 	$(VENV)/bin/motionprior-tables runs/smoke --table 3
 
+# Error against K and d: the low-rank priors over K x d, isotropic (no d) over K alone.
 sweep-kd: install
-	$(VENV)/bin/motionprior-eval experiment=sweep_kd
+	$(VENV)/bin/motionprior-eval experiment=sweep_kd eval.progress=false
+	$(VENV)/bin/motionprior-eval experiment=sweep_kd eval.progress=false prior=isotropic
 	$(VENV)/bin/motionprior-plot-kd runs/sweep_kd
 
-# Error against marker noise and occlusion, per prior.
+# Error against marker noise and occlusion, per prior: noise with every sample present, then
+# occlusion without noise (conf/experiment/robustness.yaml).
 robustness: install
-	$(VENV)/bin/motionprior-eval experiment=robustness
+	$(VENV)/bin/motionprior-eval experiment=robustness eval.progress=false
+	$(VENV)/bin/motionprior-eval experiment=robustness eval.progress=false +noise=0 eval.dropout=0.2,0.4
 	$(VENV)/bin/motionprior-tables runs/robustness --robustness
 
 clean:

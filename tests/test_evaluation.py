@@ -10,9 +10,13 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+import pytest
 from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
+import motionprior.cli.evaluate  # noqa: F401  (registers the config resolvers)
 from motionprior import canonical
 from motionprior.evaluation.job import run_job
 from motionprior.evaluation.tables import collect, tables
@@ -62,6 +66,24 @@ def test_configs_compose_for_every_group(tmp_path):
         "none",
     ]
     assert params.data.split(",") == ["walking", "jumping", "punching", "golf"]
+
+
+@pytest.mark.parametrize(
+    "experiment", sorted(p.stem for p in (config_dir() / "experiment").glob("*.yaml"))
+)
+def test_every_experiment_composes_to_a_runnable_config(experiment, tmp_path):
+    """Each experiment file composes, resolves (including the noise-matched sigma of the
+    robustness sweep) and keeps every group a group (not a string put over it)."""
+    overrides = [f"experiment={experiment}"]
+    if experiment == "robustness":
+        overrides.append("+noise=2")
+    cfg = cfg_for(overrides, tmp_path)
+    resolved = OmegaConf.to_container(cfg, resolve=True)
+    for group in ("prior", "data", "markerset", "recon", "eval", "paths"):
+        assert isinstance(resolved[group], dict), group
+    if experiment == "robustness":
+        assert resolved["recon"]["sigma_p"] == pytest.approx(0.02)
+        assert resolved["recon"]["sigma_r"] == pytest.approx(np.deg2rad(2.0))
 
 
 def test_one_job_writes_metrics_csv_and_tensorboard(tmp_path, data_dir):

@@ -7,11 +7,24 @@ motionprior-eval experiment=table3        # the paper's Table 3 sweep (see conf/
 
 from __future__ import annotations
 
+import math
+
 import hydra
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from motionprior.paths import config_dir
+
+
+def matched_sigma(noise: float, floor: float, unit: str = "cm") -> float:
+    """The likelihood's sigma for markers with `noise` (cm or deg) of noise: the noise itself in
+    metres or radians (the MAP estimate under the true noise model), never under `floor`."""
+    scale = 0.01 if unit == "cm" else math.pi / 180.0
+    return max(float(floor), float(noise) * scale)
+
+
+# conf/experiment/robustness.yaml: ${matched_sigma:${noise},0.002,cm}
+OmegaConf.register_new_resolver("matched_sigma", matched_sigma, replace=True)
 
 
 @hydra.main(config_path=str(config_dir()), config_name="config", version_base="1.3")
