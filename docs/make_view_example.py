@@ -1,11 +1,15 @@
 """Make docs/img/view_example.png and docs/img/view_example.gif: reference vs reconstruction.
 
+    python docs/make_view_example.py --reconstruct  # the README's: a real sparse6 reconstruction
     python docs/make_view_example.py REF.bvh REC.bvh [--markers markers.npz] [--frame N]
     python docs/make_view_example.py --demo        # a CMU walk and a perturbed copy of it
 
 The PNG shows one frame (default: the one with the largest mean error), the reconstruction
 coloured by per-joint position error over a grey ghost of the reference, from two views; the
-GIF animates the same overlay for a few seconds (kept under 2 MB). In --demo mode the
+GIF animates the same overlay for a few seconds (kept under 2 MB). --reconstruct holds out the
+catalog's first CMU ASF walk (02_01), fits an fa prior (K=50, d=5) on the other walking clips
+(cached under runs/cache/priors), and reconstructs the clip's first 4 s at 120 Hz from its
+sparse6 markers with recon=gn, as `make table3` does. In --demo mode the
 "reconstruction" is the catalog's CMU 02_01 walk with the right arm swung and the left knee
 bent by slowly varying angles, and the markers are sparse6 markers on the reference.
 """
@@ -49,6 +53,44 @@ def demo_motions(data_root: Path | None) -> tuple[Motion, Motion, np.ndarray]:
     rec = replace(ref, local_rotations=rot, name="perturbed copy")
     markers, _ = synthesize_markers(ref, load_markerset("sparse6"))
     return ref, rec, markers
+
+
+def reconstructed_motions(data_root: Path | None, seconds: float = 4.0):
+    """(reference, sparse6 reconstruction, markers (T, 6, 3)) of the catalog's CMU 02_01 walk."""
+    import yaml
+
+    from motionprior.catalog import Catalog
+    from motionprior.dataset import load_canonical
+    from motionprior.evaluation.prior_cache import fit_or_load
+    from motionprior.markers import load_markerset, synthesize_markers
+    from motionprior.paths import config_dir, default_data_root
+    from motionprior.reconstruct import ReconConfig, Reconstructor, sequences_from_markers
+
+    cat = Catalog.read(data_root or default_data_root())
+    walking = cat.select(category="walking")
+    test = walking.select(skeleton="cmu-asf").clips[0]
+    train = [c for c in walking.clips if c.key != test.key]
+
+    def load(clips):
+        return load_canonical(cat, clips, 120, "runs/cache/motions", progress=False)
+
+    prior_cfg = {"name": "fa", "n_components": 50, "latent_dim": 5, "max_iter": 50, "seed": 0}
+    data_cfg = {"fps": 120, "window": 1, "stride": 4, "max_windows": 30000, "seed": 0}
+    prior, feat, _ = fit_or_load(prior_cfg, train, load, data_cfg, "runs/cache/priors")
+    ref = load([test])[0].slice(0, int(seconds * 120))
+    ref.name = "CMU 02_01 walk, held out"
+    ms = load_markerset("sparse6")
+    recon = yaml.safe_load((config_dir() / "recon" / "gn.yaml").read_text())
+    rec = Reconstructor(feat, prior, ms, ref.skeleton, ReconConfig(**recon))
+    pos, rot = synthesize_markers(ref, ms)
+    out = rec.reconstruct(sequences_from_markers([ref.skeleton], [pos], [rot]))
+    result = replace(
+        ref,
+        local_rotations=out.local_rotations[0].detach().cpu().numpy(),
+        root_positions=out.root_positions[0].detach().cpu().numpy(),
+        name="fa prior, 6 markers",
+    )
+    return ref, result, pos
 
 
 def file_motions(ref_path: str, rec_path: str, markers_path: str | None):
@@ -119,16 +161,20 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("motions", nargs="*", metavar="BVH", help="reference and reconstruction")
     p.add_argument("--demo", action="store_true", help="perturb a catalog clip instead")
+    p.add_argument("--reconstruct", action="store_true", help="reconstruct a held-out catalog clip")
     p.add_argument("--data", type=Path, help="data root for --demo (default $MOTIONPRIOR_DATA)")
     p.add_argument("--markers", help="NPZ with positions (T, M, 3) metres")
     p.add_argument("--frame", type=int, help="frame for the PNG (default: the worst one)")
     p.add_argument("--seconds", type=float, default=3.0, help="GIF length (default 3)")
     p.add_argument("--out-dir", type=Path, default=IMG, help=f"default {IMG}")
     args = p.parse_args(argv)
-    if args.demo == bool(args.motions) or (args.motions and len(args.motions) != 2):
-        p.error("give REF.bvh REC.bvh, or --demo")
+    modes = int(args.demo) + int(args.reconstruct) + int(bool(args.motions))
+    if modes != 1 or (args.motions and len(args.motions) != 2):
+        p.error("give REF.bvh REC.bvh, --reconstruct or --demo")
     args.out_dir.mkdir(parents=True, exist_ok=True)
-    if args.demo:
+    if args.reconstruct:
+        ref, rec, markers = reconstructed_motions(args.data)
+    elif args.demo:
         ref, rec, markers = demo_motions(args.data)
     else:
         ref, rec, markers = file_motions(*args.motions, args.markers)
