@@ -43,6 +43,7 @@ class ReconConfig:
     solver: str = "batched"  # batched | summed | each (L-BFGS, motionprior.optim) | gn | lm
     max_iter: int = 20
     first_max_iter: int = 200  # the first frame starts cold
+    first_starts: int = 8  # cold frames: solve from this many starts (prior means), keep the best
     history_size: int = 10
     tolerance_grad: float = 1.0
     tolerance_change: float = 1e-3
@@ -321,6 +322,7 @@ class FrameSolver:
     ):
         self.r = reconstructor
         self.energy = FrameEnergy(reconstructor, skeletons)
+        self.energy_skeletons = list(skeletons)
         self.B = len(skeletons)
         n_groups = max(1, len(reconstructor.by_history))
         groups = [0] * self.B if groups is None else list(groups)
@@ -361,31 +363,16 @@ class FrameSolver:
             prior = GroupedPrior([h[k] for h in r.by_history], self.groups)
         if self.q_last is None:
             q = r.initial_q_from(c_pos, c_rot, missing, self.groups)
+            if cfg.first_starts > 1 and r.by_history:
+                res = self._multi_start(q, c_pos, c_rot, weight, missing)
+            else:
+                res = self._solve(self.energy, q, c_pos, c_rot, weight, history, prior)
         else:
             q = self.q_last.clone()
             if cfg.extrapolate and self.q_before is not None:
                 q = q + (self.q_last - self.q_before)
+            res = self._solve(self.energy, q, c_pos, c_rot, weight, history, prior)
         energy = self.energy
-
-        def objective(x, rows=None):
-            return energy(x, c_pos, c_rot, weight, history, prior, rows)
-
-        if cfg.solver in ("gn", "lm"):
-            from motionprior.gauss_newton import solve_frame  # the structured solver
-
-            res = solve_frame(
-                energy, q, c_pos, c_rot, weight, history, prior, cfg, self.max_iter_next
-            )
-        else:
-            res = _solve(
-                cfg.solver,
-                objective,
-                q,
-                max_iter=self.max_iter_next,
-                history_size=cfg.history_size,
-                tolerance_grad=cfg.tolerance_grad,
-                tolerance_change=cfg.tolerance_change,
-            )
         q_t = _wrap_rotvecs(res.x.detach())
         with torch.no_grad():
             local = energy.rotations(q_t)
@@ -395,6 +382,82 @@ class FrameSolver:
         self.max_iter_next = cfg.max_iter
         self.t += 1
         return FrameResult(q_t, pose, local, res.n_iter.cpu(), res.f.detach().cpu())
+
+    def _solve(self, energy, q, c_pos, c_rot, weight, history, prior):
+        """One frame's B problems from q (B, n_q) with the configured solver."""
+        cfg = self.r.config
+        if cfg.solver in ("gn", "lm"):
+            from motionprior.gauss_newton import solve_frame  # the structured solver
+
+            return solve_frame(
+                energy, q, c_pos, c_rot, weight, history, prior, cfg, self.max_iter_next
+            )
+
+        def objective(x, rows=None):
+            return energy(x, c_pos, c_rot, weight, history, prior, rows)
+
+        return _solve(
+            cfg.solver,
+            objective,
+            q,
+            max_iter=self.max_iter_next,
+            history_size=cfg.history_size,
+            tolerance_grad=cfg.tolerance_grad,
+            tolerance_change=cfg.tolerance_change,
+        )
+
+    def _multi_start(self, q0, c_pos, c_rot, weight, missing):
+        """A cold frame solved from several starts: q0 (initial_q_from's guess) and the root of
+        q0 with the joints at each component mean of the sequence's prior; q0 and the
+        `first_starts - 1` other starts of lowest energy are solved, the lowest solution kept.
+        A single start can settle in a basin far above the true pose (an arm twisted the other
+        way) and warm starts then keep it for the whole clip; the component means span the
+        poses the prior knows."""
+        del missing  # q0 has already placed the root from the markers that are present
+        r, cfg = self.r, self.r.config
+        B, D = q0.shape[0], r.featurizer.dim
+        means = [p.means[:, :D] for p in r.group_priors]  # (K_g, D) each
+        K = min(m.shape[0] for m in means)
+        cand = torch.stack([m[:K, 3:] for m in means]).to(q0)[self.groups]  # (B, K, D - 3)
+        starts = q0[:, None].repeat(1, K + 1, 1)
+        starts[:, 1:, 6:] = cand  # start 0: initial_q_from's own guess
+        n = min(cfg.first_starts, K + 1)
+
+        def expanded(c: int):
+            """The frame's problems with every sequence repeated c times (rows b*c .. b*c+c-1)."""
+
+            def each(x):
+                return None if x is None else x.repeat_interleave(c, dim=0)
+
+            skel = [s for s in self.energy_skeletons for _ in range(c)]
+            prior = GroupedPrior([h[0] for h in r.by_history], each(self.groups))
+            hist = torch.zeros(B * c, 0, dtype=r.dtype, device=r.device)
+            return FrameEnergy(r, skel), each(c_pos), each(c_rot), each(weight), hist, prior
+
+        energy, cp, cr, w, hist, prior = expanded(K + 1)
+        with torch.no_grad():
+            e0 = energy(starts.reshape(B * (K + 1), -1), cp, cr, w, hist, prior)
+        # start 0 always, so the result is never worse than the single start's
+        e0 = e0.view(B, K + 1).clone()
+        e0[:, 0] = -math.inf
+        best = e0.topk(n, dim=1, largest=False).indices  # (B, n)
+        rows = torch.arange(B, device=best.device)
+        q = starts[rows[:, None], best].reshape(B * n, -1)
+        energy, cp, cr, w, hist, prior = expanded(n)
+        res = self._solve(energy, q, cp, cr, w, hist, prior)
+        f = res.f.detach()
+        pick = f.view(B, n).argmin(1) + n * torch.arange(B, device=f.device)
+        n_iter = res.n_iter[pick.to(res.n_iter.device)]
+        return _Picked(res.x.detach()[pick.to(res.x.device)], f[pick], n_iter)
+
+
+@dataclass
+class _Picked:
+    """The chosen start's solution, shaped like a solver result: x (B, n_q), f (B,), n_iter."""
+
+    x: torch.Tensor
+    f: torch.Tensor
+    n_iter: torch.Tensor
 
 
 def _log_prob(prior: nn.Module, window: torch.Tensor, rows: torch.Tensor | None) -> torch.Tensor:

@@ -162,3 +162,24 @@ def test_rows_with_different_priors_share_a_batch(walks):
         assert torch.allclose(mixed.local_rotations[b], alone.local_rotations[0], atol=1e-8)
     with pytest.raises(ValueError, match="groups"):
         both.reconstruct(seq, groups=[0, 2])
+
+
+@pytest.mark.parametrize("solver", ["gn", "batched"])
+def test_multi_start_cold_frame_is_never_worse_than_one_start(walks, solver):
+    """The cold first frame from first_starts starts keeps the lowest solution, and the usual
+    single start is always among them: its energy can only go down."""
+    feat, prior, test = walks
+    ms = load_markerset("sparse6")
+    pos, rot = synthesize_markers(test, ms)
+    B = 4
+    seq = sequences_from_markers(
+        [test.skeleton] * B, [pos[b * 20 :] for b in range(B)], [rot[b * 20 :] for b in range(B)]
+    )
+    energy = {}
+    for starts in (1, 6):
+        cfg = ReconConfig(solver=solver, first_starts=starts, first_max_iter=30)
+        rec = Reconstructor(feat, prior, ms, test.skeleton, cfg)
+        frame = rec.start(seq.skeletons).step(seq.positions[:, 0], seq.rotations[:, 0])
+        assert frame.q.shape == (B, rec.n_q) and torch.isfinite(frame.q).all()
+        energy[starts] = frame.energy
+    assert (energy[6] <= energy[1] + 1e-6 * energy[1].abs().clamp_min(1.0)).all()
