@@ -34,9 +34,7 @@ def main() -> None:
     idx = np.arange(BATCH) % m.num_frames
     local64, root64 = m.local_rotations[idx], m.root_positions[idx]
     fk = ForwardKinematics(m.skeleton)
-    print(
-        f"  {m.skeleton.num_joints}-joint CMU skeleton, batch {BATCH} poses of CMU 01_01"
-    )
+    print(f"  {m.skeleton.num_joints}-joint CMU skeleton, batch {BATCH} poses of CMU 01_01")
     t_np = timeit(lambda: numpy_fk(m.skeleton.parents, m.skeleton.offsets, root64, local64))
     for dtype in (torch.float32, torch.float64):
         local = torch.as_tensor(local64, dtype=dtype)

@@ -97,8 +97,8 @@ class _TransientError(DownloadError):
 # Trial ids and named lists
 
 
-def parse_trial_ids(items: Iterable[str]) -> list[str]:
-    """Split comma-separated trial ids, check each is `SS_TT`/`SSS_TT`, deduplicate in order."""
+def _split_ids(items: Iterable[str], pattern: re.Pattern) -> tuple[list[str], list[str]]:
+    """Comma-separated ids, deduplicated in order: (those matching pattern, the others)."""
     out: dict[str, None] = {}
     bad = []
     for item in items:
@@ -106,38 +106,34 @@ def parse_trial_ids(items: Iterable[str]) -> list[str]:
             tok = tok.strip()
             if not tok:
                 continue  # tolerate "02_01,,13_32," from shell loops
-            if TRIAL_RE.match(tok):
+            if pattern.match(tok):
                 out[tok] = None
             else:
                 bad.append(tok)
+    return list(out), bad
+
+
+def parse_trial_ids(items: Iterable[str]) -> list[str]:
+    """Split comma-separated trial ids, check each is `SS_TT`/`SSS_TT`, deduplicate in order."""
+    ids, bad = _split_ids(items, TRIAL_RE)
     if bad:
         raise UsageError(
             f"bad trial id{'s' if len(bad) > 1 else ''} {', '.join(repr(b) for b in bad)}: "
             "expected <subject>_<trial> with a 2- or 3-digit subject and a 2-digit trial, "
             "zero-padded as on the CMU site (e.g. 02_01, 143_23)"
         )
-    return list(out)
+    return ids
 
 
 def parse_subject_ids(items: Iterable[str]) -> list[str]:
     """Split comma-separated subject ids (`02`, `143`), check them, deduplicate in order."""
-    out: dict[str, None] = {}
-    bad = []
-    for item in items:
-        for tok in item.split(","):
-            tok = tok.strip()
-            if not tok:
-                continue
-            if SUBJECT_RE.match(tok):
-                out[tok] = None
-            else:
-                bad.append(tok)
+    ids, bad = _split_ids(items, SUBJECT_RE)
     if bad:
         raise UsageError(
             f"bad subject id {', '.join(repr(b) for b in bad)}: expected 2 or 3 digits, "
             "zero-padded as on the CMU site (e.g. 02, 143)"
         )
-    return list(out)
+    return ids
 
 
 def trial_lists() -> dict[str, dict[str, list[str]]]:

@@ -2,11 +2,12 @@
 
 Five held-out walking clips of four rigs (CMU ASF, CMU BVH, two Bandai, iClone), first 2.5 s at
 120 Hz; an FA prior (K=50, d=5) fitted on the other walking clips (self db) with each floor;
-full18 and sparse6 markers with three noise settings; plain IK as the baseline. Prints one
-JSON line per setting (mean rotation error over the moving joints, per clip, cm) and writes
-them all to the file given as the first argument (default tune_floor_and_sigma.json).
+full18 and sparse6 markers with three noise settings; plain IK as the baseline; the solver is
+recon=gn (conf/recon/gn.yaml), as in the paper sweep. Prints one JSON line per setting (mean
+rotation error over the moving joints, per clip, cm) and writes them all to the file given as
+the first argument (default tune_floor_and_sigma.json).
 
-    python docs/experiments/tune_floor_and_sigma.py runs/tune.json    # ~20 min on 2 cores
+    python docs/experiments/tune_floor_and_sigma.py runs/tune.json    # ~15 min on 2 cores
 """
 
 from __future__ import annotations
@@ -17,13 +18,14 @@ import time
 
 import numpy as np
 import torch
+import yaml
 
 from motionprior.catalog import Catalog
 from motionprior.dataset import load_canonical
 from motionprior.evaluation.metrics import sequence_errors
 from motionprior.evaluation.prior_cache import fit_or_load
 from motionprior.markers import load_markerset, synthesize_markers
-from motionprior.paths import default_data_root
+from motionprior.paths import config_dir, default_data_root
 from motionprior.reconstruct import ReconConfig, Reconstructor, sequences_from_markers
 
 
@@ -45,6 +47,7 @@ def main(out: str = "tune_floor_and_sigma.json") -> None:
 
     refs = [m.slice(0, 300) for m in load(tests)]
     data_cfg = {"fps": 120, "window": 1, "stride": 4, "max_windows": 60000, "seed": 0}
+    solver = yaml.safe_load((config_dir() / "recon" / "gn.yaml").read_text())
     rows = []
     for floor in [1e-6, 1e-4, 1e-3]:
         pc = {"name": "fa", "n_components": 50, "latent_dim": 5, "reg_covar": floor}
@@ -58,7 +61,7 @@ def main(out: str = "tune_floor_and_sigma.json") -> None:
             )
             for sp, sr in [(0.01, 0.05), (0.005, 0.02), (0.002, 0.005)]:
                 for use_prior in [True, False] if floor == 1e-6 else [True]:
-                    cfg = ReconConfig(sigma_p=sp, sigma_r=sr)
+                    cfg = ReconConfig(**{**solver, "sigma_p": sp, "sigma_r": sr})
                     rec = Reconstructor(
                         feat, prior if use_prior else None, ms, refs[0].skeleton, cfg
                     )
