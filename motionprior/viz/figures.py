@@ -58,6 +58,15 @@ def pose_forward(positions: np.ndarray, joint_names: Sequence[str] | None) -> np
     return np.array([0.0, 0.0, 1.0])
 
 
+def _finish(fig: Figure, ax, title: str | None) -> Figure:
+    """The legend, the optional title and a tight layout that every line/bar figure shares."""
+    ax.legend(fontsize=8, frameon=False)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
 def _figure(w: float, h: float, dpi: int = 100) -> Figure:
     fig = Figure(figsize=(w, h), dpi=dpi, facecolor="white")
     FigureCanvasAgg(fig)
@@ -115,11 +124,7 @@ def per_joint_error_bars(
     ax.set_ylabel(ylabel or f"error ({unit})")
     ax.grid(axis="y", color="#e4e4e4")
     ax.set_axisbelow(True)
-    ax.legend(fontsize=8, frameon=False)
-    if title:
-        ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return _finish(fig, ax, title)
 
 
 def error_over_time(
@@ -149,11 +154,7 @@ def error_over_time(
     ax.set_xlim(times[0], times[-1] if len(times) > 1 else times[0] + 1)
     ax.set_ylim(bottom=0)
     ax.grid(color="#e4e4e4")
-    ax.legend(fontsize=8, frameon=False)
-    if title:
-        ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return _finish(fig, ax, title)
 
 
 def error_vs_parameter(
@@ -186,11 +187,7 @@ def error_vs_parameter(
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(color="#e4e4e4")
-    ax.legend(fontsize=8, frameon=False)
-    if title:
-        ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return _finish(fig, ax, title)
 
 
 def _name_joint(ax, positions: np.ndarray, j: int, name: str) -> None:
