@@ -416,27 +416,14 @@ def _read_npz(path: Path) -> Recording:
         raise ValueError(f"{path}: array 'units' must be one string, got {units.tolist()!r}")
     scale = _unit_scale(str(units.reshape(()).item()), f"{path}: array 'units'")
     _check_inf(path, pos, "positions", names)
-    nan = np.isnan(pos)
-    partial = nan.any(-1) & ~nan.all(-1)
-    if partial.any():
-        t, m = np.argwhere(partial)[0]
-        raise ValueError(
-            f"{path}: array 'positions'[{t}, {m}] (frame {t}, marker {names[m]!r}) is partly NaN"
-        )
+    _check_whole_samples(path, pos, "positions", names)
     rotations = None
     if "quaternions" in arrays:
         quat = _float_array(path, arrays["quaternions"], "quaternions")
         if quat.shape != (T, M, 4):
             raise ValueError(f"{path}: array 'quaternions' must be ({T}, {M}, 4), got {quat.shape}")
         _check_inf(path, quat, "quaternions", names)
-        qnan = np.isnan(quat)
-        qpartial = qnan.any(-1) & ~qnan.all(-1)
-        if qpartial.any():
-            t, m = np.argwhere(qpartial)[0]
-            raise ValueError(
-                f"{path}: array 'quaternions'[{t}, {m}] (frame {t}, marker {names[m]!r}) "
-                "is partly NaN"
-            )
+        _check_whole_samples(path, quat, "quaternions", names)
         _check_unit(
             quat,
             names,
@@ -450,6 +437,17 @@ def _float_array(path: Path, a: np.ndarray, key: str) -> np.ndarray:
     if a.dtype.kind not in "iuf":
         raise ValueError(f"{path}: array {key!r} must hold numbers, got dtype {a.dtype}")
     return a.astype(np.float64)
+
+
+def _check_whole_samples(path, arr: np.ndarray, what: str, names: list[str]) -> None:
+    """A (T, M, k) sample is missing as a whole (all NaN) or present: never partly NaN."""
+    nan = np.isnan(arr)
+    partial = nan.any(-1) & ~nan.all(-1)
+    if partial.any():
+        t, m = np.argwhere(partial)[0]
+        raise ValueError(
+            f"{path}: array '{what}'[{t}, {m}] (frame {t}, marker {names[m]!r}) is partly NaN"
+        )
 
 
 def _check_inf(path: Path, a: np.ndarray, key: str, names: list[str]) -> None:
