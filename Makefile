@@ -57,7 +57,7 @@ smoke: install
 # Error against K and d: the low-rank priors over K x d, isotropic (no d) over K alone.
 sweep-kd: install
 	$(VENV)/bin/motionprior-eval experiment=sweep_kd eval.progress=false
-	$(VENV)/bin/motionprior-eval experiment=sweep_kd eval.progress=false prior=isotropic
+	$(VENV)/bin/motionprior-eval experiment=sweep_kd eval.progress=false prior=isotropic prior.latent_dim=0
 	$(VENV)/bin/motionprior-plot-kd runs/sweep_kd
 
 # Error against marker noise and occlusion, per prior: noise with every sample present, then

@@ -21,6 +21,7 @@ from motionprior.viz import (
     compare_positions,
     compute_view,
     error_over_time,
+    error_vs_k_panels,
     error_vs_parameter,
     figure_to_array,
     joint_positions,
@@ -177,6 +178,14 @@ def test_figures_have_the_right_artists(walk):
     assert len(fig.axes[0].get_lines()) == 2 and fig.axes[0].get_xscale() == "log"
     with pytest.raises(ValueError, match="must be"):
         per_joint_error_bars(names, {"fa": rng.random(j - 1)})
+    ks = np.array([5, 10, 20, 50])
+    panels = {"fa": {"d = 2": (ks, rng.random(4)), "d = 5": (ks, rng.random(4))}}
+    panels["isotropic"] = {"no d": (ks, rng.random(4))}
+    fig = error_vs_k_panels(panels, "error (deg)")
+    assert [len(ax.get_lines()) for ax in fig.axes] == [2, 1]
+    assert [t.get_text() for t in fig.axes[0].get_xticklabels()] == ["5", "10", "20", "50"]
+    with pytest.raises(ValueError, match="must be"):
+        error_vs_k_panels({"fa": {"d = 2": (ks, rng.random(3))}}, "error")
 
 
 def test_reference_vs_reconstruction_figure(walk):

@@ -1,6 +1,6 @@
 """`motionprior-plot-kd SWEEP_DIR`: error against K and d per prior, from `make sweep-kd`.
 
-Writes `error_vs_K.png` (one panel line per prior and d) and `kd.csv` into SWEEP_DIR.
+Writes `error_vs_K.png` (a panel per prior, a line per d) and `kd.csv` into SWEEP_DIR.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from motionprior.evaluation.tables import PRIOR_NAMES, collect, kd_series
-from motionprior.viz import error_vs_parameter
+from motionprior.evaluation.tables import PRIOR_NAMES, PRIOR_ORDER, collect, kd_series
+from motionprior.viz import error_vs_k_panels
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -27,24 +27,21 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     series = kd_series(jobs, args.metric)
     out = Path(args.sweep_dir)
-    lines, xs = {}, None
+    panels: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
     with open(out / "kd.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["prior", "latent_dim", "n_components", args.metric])
-        for prior, by_d in series.items():
+        order = sorted(series, key=lambda p: PRIOR_ORDER.index(p) if p in PRIOR_ORDER else 99)
+        for prior in order:
+            by_d = series[prior]
+            lines = panels.setdefault(PRIOR_NAMES.get(prior, prior), {})
             for d, pts in sorted(by_d.items()):
                 for k, e in pts:
                     w.writerow([prior, d, k, f"{e:.4f}"])
                 ks = np.array([k for k, _ in pts], dtype=float)
-                if xs is None or len(ks) > len(xs):
-                    xs = ks
-                label = PRIOR_NAMES.get(prior, prior) + ("" if prior == "isotropic" else f", d={d}")
-                lines[label] = (ks, np.array([e for _, e in pts]))
-    # every series on the common K grid (missing points as NaN)
-    grid = {name: np.interp(xs, k, e, left=np.nan, right=np.nan) for name, (k, e) in lines.items()}
-    fig = error_vs_parameter(
-        xs, grid, "K (mixture components)", "rotation error (deg per joint)", logx=True
-    )
+                label = "no d" if prior == "isotropic" else f"d = {d}"
+                lines.setdefault(label, (ks, np.array([e for _, e in pts])))  # isotropic: once
+    fig = error_vs_k_panels(panels, "rotation error (deg per joint)")
     fig.savefig(out / "error_vs_K.png", dpi=120)
     print(f"wrote {out / 'error_vs_K.png'} and {out / 'kd.csv'} ({len(jobs)} jobs)")
     return 0

@@ -10,6 +10,7 @@ from motionprior.viz.animate import RenderInfo, render, render_frames, to_video_
 from motionprior.viz.compare import Comparison, compare_positions, joint_positions
 from motionprior.viz.figures import (
     error_over_time,
+    error_vs_k_panels,
     error_vs_parameter,
     figure_to_array,
     per_joint_error_bars,
@@ -29,6 +30,7 @@ __all__ = [
     "error_over_time",
     "reference_vs_reconstruction",
     "error_vs_parameter",
+    "error_vs_k_panels",
     "figure_to_array",
     "plot_pose",
     "compute_view",

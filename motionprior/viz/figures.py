@@ -190,6 +190,48 @@ def error_vs_parameter(
     return _finish(fig, ax, title)
 
 
+def error_vs_k_panels(
+    panels: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]],
+    ylabel: str,
+    *,
+    title: str | None = None,
+) -> Figure:
+    """One panel per prior (shared y axis), one line per setting: {panel: {line: (K (n,),
+    error (n,))}}, K on a log axis labelled at the swept values."""
+    if not panels:
+        raise ValueError("panels is empty")
+    n = len(panels)
+    fig = _figure(2.6 * n + 0.6, 3.2)
+    axes = fig.subplots(1, n, sharey=True, squeeze=False)[0]
+    for ax, (name, lines) in zip(axes, panels.items(), strict=True):
+        ks_all: set[float] = set()
+        for k, (label, (ks, err)) in enumerate(lines.items()):
+            ks = _as_series("K", ks, None, "array")
+            ax.plot(
+                ks,
+                _as_series(label, err, len(ks), "errors of"),
+                marker="o",
+                ms=4,
+                lw=1.4,
+                color=PALETTE[k % len(PALETTE)],
+                label=label,
+            )
+            ks_all.update(ks.tolist())
+        ax.set_xscale("log")
+        ticks = sorted(ks_all)
+        ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+        ax.minorticks_off()
+        ax.set_xlabel("K (components)")
+        ax.set_title(name, fontsize=9)
+        ax.grid(color="#e4e4e4")
+        ax.legend(fontsize=7, frameon=False)
+    axes[0].set_ylabel(ylabel)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
 def _name_joint(ax, positions: np.ndarray, j: int, name: str) -> None:
     """Write `name` beside joint j of a drawn (J, 3) pose, on the side away from the body."""
     from mpl_toolkits.mplot3d import proj3d
