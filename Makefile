@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 export MOTIONPRIOR_DATA ?= $(abspath ../shared/data)
 
-.PHONY: install test test-fast lint bench smoke table2 table3 sweep-kd robustness clean
+.PHONY: install test test-fast lint bench smoke table2 table3 table3-loo sweep-kd robustness clean
 
 install: $(VENV)/.installed
 
@@ -40,6 +40,11 @@ table2: install
 table3: install
 	$(MAKE) -j2 paper-all-self paper-all-whole
 	$(VENV)/bin/motionprior-tables runs/paper --table 3
+
+# The self-database half with the paper's leave-one-out folds (self-db fits are small).
+table3-loo: install
+	$(PAPER) data.db=self eval.folds=loo hydra.sweep.dir=runs/paper_loo > runs/paper-loo.log 2>&1
+	$(VENV)/bin/motionprior-tables runs/paper_loo --table 3
 
 paper-full18-%:
 	@mkdir -p runs
