@@ -8,6 +8,7 @@ import warnings
 from pathlib import Path
 
 import pytest
+import torch
 from prior_windows import real_windows
 
 from motionprior.priors import ConvergenceWarning, build_prior
@@ -44,11 +45,24 @@ def test_estep_sees_one_chunk_at_a_time(name, data_dir, monkeypatch):
     assert seen and max(seen) <= 64
 
 
-@pytest.mark.slow
-def test_fa_ppca_iteration_speed_against_sklearn():
-    """<= 1.5x sklearn GaussianMixture(diag) and >= 5x faster than (full), per EM iteration.
+@pytest.fixture
+def one_thread_each():
+    """torch and the BLAS behind sklearn on one thread: a 2-thread parallel region stalls
+    whenever another job holds a core (CI machines run other work), one thread does not, and
+    both sides get the same share of the machine. `make bench` prints the 2-thread figures."""
+    from threadpoolctl import threadpool_limits
 
-    Best of two interleaved rounds, since other jobs may share the cores."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    with threadpool_limits(limits=1):
+        yield
+    torch.set_num_threads(threads)
+
+
+@pytest.mark.slow
+def test_fa_ppca_iteration_speed_against_sklearn(one_thread_each):
+    """<= 1.5x sklearn GaussianMixture(diag) and >= 5x faster than (full), per EM iteration,
+    one thread each. Best of two interleaved rounds, since other jobs may share the cores."""
     X, _ = bench_windows(100_000)
     Xn = X.numpy()
     means = build_prior("diag", n_components=50, max_iter=0).fit(X).means.numpy()
