@@ -43,7 +43,7 @@ class ReconConfig:
     solver: str = "batched"  # batched | summed | each (L-BFGS, motionprior.optim) | gn | lm
     max_iter: int = 20
     first_max_iter: int = 200  # the first frame starts cold
-    first_starts: int = 8  # cold frames: solve from this many starts (prior means), keep the best
+    first_starts: int = 64  # cold frames: solve from this many starts (prior means), keep the best
     history_size: int = 10
     tolerance_grad: float = 1.0
     tolerance_change: float = 1e-3

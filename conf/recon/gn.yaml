@@ -12,7 +12,7 @@ use_orientation: true
 solver: gn             # gn | lm (the same solver) | batched | summed | each (L-BFGS)
 max_iter: 10           # trial steps per frame (warm frames converge in 1-2)
 first_max_iter: 50     # the first frame starts cold
-first_starts: 8        # cold frames: 8 starts (the usual guess + the 7 likeliest prior means), best kept
+first_starts: 64       # cold frames: the usual guess + every prior component mean (up to 63), best kept
 history_size: 10       # L-BFGS only
 tolerance_grad: 1.0e-2 # stop where max |dE/dq| falls under this
 tolerance_change: 0.1   # nats: stop once a step gains or mispredicts less (1 posterior sd: 0.5)

@@ -9,7 +9,7 @@ use_orientation: true
 solver: batched        # batched (per-problem L-BFGS, batched) | summed | each (references)
 max_iter: 20
 first_max_iter: 200
-first_starts: 8        # cold frames: 8 starts (the usual guess + the 7 likeliest prior means), best kept
+first_starts: 64       # cold frames: the usual guess + every prior component mean (up to 63), best kept
 history_size: 10
 tolerance_grad: 1.0
 tolerance_change: 1.0e-3
