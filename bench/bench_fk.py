@@ -1,5 +1,6 @@
 """FK throughput: 31-joint CMU skeleton, batch 4096, torch (forward, forward+backward) beside a
-straightforward per-joint numpy loop on the same poses."""
+straightforward per-joint numpy loop on the same poses. Each figure is the best of its runs
+(as Python's timeit advises: slower runs measure other jobs on the cores, not the code)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ import numpy as np
 import roma
 import torch
 
-from bench.common import row, timeit
+from bench.bench_priors import best_time
+from bench.common import row
 from motionprior.io import load_motion
 from motionprior.kinematics import ForwardKinematics
 from motionprior.paths import default_data_root
@@ -35,18 +37,18 @@ def main() -> None:
     local64, root64 = m.local_rotations[idx], m.root_positions[idx]
     fk = ForwardKinematics(m.skeleton)
     print(f"  {m.skeleton.num_joints}-joint CMU skeleton, batch {BATCH} poses of CMU 01_01")
-    t_np = timeit(lambda: numpy_fk(m.skeleton.parents, m.skeleton.offsets, root64, local64))
+    t_np = best_time(lambda: numpy_fk(m.skeleton.parents, m.skeleton.offsets, root64, local64))
     for dtype in (torch.float32, torch.float64):
         local = torch.as_tensor(local64, dtype=dtype)
         root = torch.as_tensor(root64, dtype=dtype)
-        t_fwd = timeit(lambda: fk(root, local), repeat=20, warmup=3)  # noqa: B023
+        t_fwd = best_time(lambda: fk(root, local), repeat=20)  # noqa: B023
         rv = roma.rotmat_to_rotvec(local).requires_grad_(True)
 
         def fwd_bwd():
             pos, rot = fk(root, roma.rotvec_to_rotmat(rv))  # noqa: B023
             (pos.square().sum() + rot.sum()).backward()
 
-        t_fb = timeit(fwd_bwd, repeat=10, warmup=2)
+        t_fb = best_time(fwd_bwd, repeat=10)
         name = str(dtype).split(".")[-1]
         print(
             row(f"forward, {name} (poses/s)", BATCH / t_fwd, BATCH / t_np, "poses/s", "numpy loop")
