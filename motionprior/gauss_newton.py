@@ -759,6 +759,7 @@ def _curvature(
     return g, h, h2
 
 
+@torch.no_grad()
 def solve_frame(
     energy: FrameEnergy,
     q: Tensor,
@@ -784,27 +785,11 @@ def solve_frame(
     per problem. mode: the prior's GN model ("mixture" or "dominant", see prior_curvature).
     Returns a GNResult: x (B, n_q), f (B,) = E(x) <= E(q), n_iter (B,), converged (B,).
     """
-    with torch.no_grad():
-        return _solve(energy, q, c_pos, c_rot, weight, history, prior, cfg, max_iter, mode)
-
-
-def _solve(
-    energy: FrameEnergy,
-    q: Tensor,
-    c_pos: Tensor,
-    c_rot: Tensor | None,
-    weight: Tensor,
-    history: Tensor,
-    prior: nn.Module | None,
-    solver_cfg: ReconConfig,
-    max_iter: int,
-    mode: str,
-) -> GNResult:
-    """`solve_frame` without autograd."""
     model: MarkerModel = energy.model
+    # the energy's settings with this call's solver settings
     cfg = dataclasses.replace(
         energy.r.config,
-        **{f: getattr(solver_cfg, f) for f in ("damping", "tolerance_change", "tolerance_grad")},
+        **{f: getattr(cfg, f) for f in ("damping", "tolerance_change", "tolerance_grad")},
     )
     B, n = q.shape
     fp = None

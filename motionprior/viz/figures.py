@@ -67,6 +67,11 @@ def _finish(fig: Figure, ax, title: str | None) -> Figure:
     return fig
 
 
+def _dotted_line(ax, x: np.ndarray, y: np.ndarray, k: int, label: str) -> None:
+    """Series k of a swept-parameter plot: a line with a dot at every swept value."""
+    ax.plot(x, y, marker="o", ms=4, lw=1.4, color=PALETTE[k % len(PALETTE)], label=label)
+
+
 def _figure(w: float, h: float, dpi: int = 100) -> Figure:
     fig = Figure(figsize=(w, h), dpi=dpi, facecolor="white")
     FigureCanvasAgg(fig)
@@ -173,15 +178,7 @@ def error_vs_parameter(
     fig = _figure(5.5, 3.6)
     ax = fig.add_subplot()
     for k, (name, y) in enumerate(series.items()):
-        ax.plot(
-            x,
-            _as_series(name, y, len(x), "series"),
-            marker="o",
-            ms=4,
-            lw=1.4,
-            color=PALETTE[k % len(PALETTE)],
-            label=name,
-        )
+        _dotted_line(ax, x, _as_series(name, y, len(x), "series"), k, name)
     if logx:
         ax.set_xscale("log")
     ax.set_xlabel(xlabel)
@@ -207,15 +204,7 @@ def error_vs_k_panels(
         ks_all: set[float] = set()
         for k, (label, (ks, err)) in enumerate(lines.items()):
             ks = _as_series("K", ks, None, "array")
-            ax.plot(
-                ks,
-                _as_series(label, err, len(ks), "errors of"),
-                marker="o",
-                ms=4,
-                lw=1.4,
-                color=PALETTE[k % len(PALETTE)],
-                label=label,
-            )
+            _dotted_line(ax, ks, _as_series(label, err, len(ks), "errors of"), k, label)
             ks_all.update(ks.tolist())
         ax.set_xscale("log")
         ticks = sorted(ks_all)
