@@ -35,6 +35,13 @@ class Clip:
     license: str = ""
     asf: str = ""
     sha256: str = ""
+    take: str = ""
+
+    @property
+    def take_id(self) -> str:
+        """The recorded performance this file holds (the catalog's `take` column; a CMU trial
+        in two formats is one take). Without the column each file is its own take."""
+        return self.take or self.key
 
     @property
     def name(self) -> str:
@@ -81,6 +88,7 @@ class Catalog:
                             license=row.get("license", "") or "",
                             asf=row.get("asf", "") or "",
                             sha256=row.get("sha256", "") or "",
+                            take=row.get("take", "") or "",
                         )
                     )
                 except (TypeError, ValueError) as e:
