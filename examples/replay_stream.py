@@ -31,7 +31,6 @@ from motionprior.cli.reconstruct import (
     load_motion_file,
     load_saved_prior,
     read_markers,
-    template_skeleton,
 )
 from motionprior.markers import load_markerset
 from motionprior.motion import Motion
@@ -39,6 +38,7 @@ from motionprior.paths import config_dir
 from motionprior.reconstruct import ReconConfig, Reconstructor
 from motionprior.recording import Recording, read_recording
 from motionprior.stream import StreamingReconstructor, latency_summary
+from motionprior.template import template_skeleton
 
 
 def markerset_for(names: list[str], name: str | None):
