@@ -65,6 +65,12 @@ class PoseFeaturizer:
         moving = [j for j in range(1, J) if np.degrees(spread[j]) > tol_deg]
         return cls(J, moving, first.copy())
 
+    @classmethod
+    def full(cls, num_joints: int) -> PoseFeaturizer:
+        """Every non-root joint in the vector: a layout fitted on no data, the same in every
+        job (an evaluation's layout then cannot depend on its test clips)."""
+        return cls(num_joints, range(1, num_joints))
+
     @property
     def dim(self) -> int:
         return 3 * (1 + len(self.moving))

@@ -1,5 +1,5 @@
 # @package eval
-folds: 5               # k-fold over the category's clips; "loo" = the paper's leave-one-out
+folds: 5               # k-fold over takes (eval.group); "loo" = the paper's leave-one-out
 max_test_clips: null   # reconstruct at most this many clips per category (spread over rigs)
 max_test_seconds: null # crop each held-out clip
 batch_size: 64         # sequences reconstructed together
@@ -15,3 +15,7 @@ save_bvh: false
 progress: true
 force: false           # rerun even if metrics.json exists
 threads: null
+group: take            # folds hold out whole takes; "source": whole capture setups (stricter)
+min_train_takes: 2     # a fold training on fewer takes marks its cell n/a
+skeleton: subject      # subject: the clip's own bones (the paper's oracle); template: a scaled template body
+dry_run: false         # write each job's splits.json and stop (no motion loaded, nothing fitted)

@@ -32,7 +32,7 @@ def main(cfg: DictConfig) -> float:
     from motionprior.evaluation.job import run_job
 
     metrics = run_job(cfg, HydraConfig.get().runtime.output_dir)
-    return float(metrics["err_deg"])
+    return float(metrics.get("err_deg", math.nan))  # NaN: a dry run, or a cell marked n/a
 
 
 if __name__ == "__main__":

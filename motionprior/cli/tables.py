@@ -19,7 +19,11 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="motionprior-tables", description=__doc__)
     p.add_argument("sweep_dir")
     p.add_argument("--table", choices=["2", "3"], default="3")
-    p.add_argument("--metric", default="err_deg", help="err_deg (default), err_cm, root_cm, jitter")
+    p.add_argument(
+        "--metric",
+        default="err_deg",
+        help="err_deg (default), err_deg_free, mpjpe_cm, mpjre_deg, jerk, root_cm",
+    )
     p.add_argument("--robustness", action="store_true", help="a noise x occlusion sweep's table")
     p.add_argument(
         "--out", default=None, help="folder for the CSV/Markdown files (default SWEEP_DIR)"

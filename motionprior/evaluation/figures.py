@@ -77,7 +77,7 @@ def log_figures(writer, module, video: bool = False, video_seconds: float = 4.0)
             ),
             0,
         )
-        rec = Motion(ref.name, ref.fps, ref.skeleton, root, local)
+        rec = Motion(ref.name, ref.fps, item.body, root, local)
         p_ref, p_rec = _positions(ref), _positions(rec)
         f = int(np.argmax(err.pos_cm.mean(1)))
         markers = item.positions[f] if np.isfinite(item.positions[f]).all() else None

@@ -1,9 +1,15 @@
 """One evaluation job: one prior x category x database x markerset, over all its folds.
 
-Writes into its run directory: `config.yaml` (resolved), `metrics.json` (summary, per joint,
+Writes into its run directory: `config.yaml` (resolved), `splits.json` (every fold's test and
+training clip keys, written before anything is loaded), `metrics.json` (summary, per joint,
 per clip, per fold), `per_joint.csv`, `per_clip.csv` and TensorBoard events under `tb/`.
 `metrics.json` is written last and atomically: its presence means the job is done, so a rerun
-of a sweep skips it.
+of a sweep skips it. `eval.dry_run=true` writes `config.yaml` and `splits.json` only.
+
+Protocol (stated oracles): folds hold out whole takes (or sources, `eval.group=source`); the
+pose layout is the canonical body's 21 joints, fitted on no data; the solver is given the test
+clip's own skeleton (`eval.skeleton=subject`, the paper's oracle) or a template body scaled to
+the clip's markers (`eval.skeleton=template`, what a user without the subject's bones gets).
 """
 
 from __future__ import annotations
@@ -34,10 +40,11 @@ from motionprior.evaluation.lightning_module import (
     collate,
 )
 from motionprior.evaluation.prior_cache import fit_or_load
-from motionprior.evaluation.protocol import make_splits
+from motionprior.evaluation.protocol import TooFewTrainingTakes, check_disjoint, make_splits
 from motionprior.features import PoseFeaturizer
 from motionprior.markers import markerset_from_dict, synthesize_markers
 from motionprior.reconstruct import ReconConfig, Reconstructor
+from motionprior.template import template_skeleton
 
 log = logging.getLogger(__name__)
 DONE = "metrics.json"
@@ -64,12 +71,31 @@ def data_config(cfg: DictConfig) -> dict:
     }
 
 
+def job_hparams(cfg: DictConfig) -> dict:
+    """What identifies a job in tables and TensorBoard."""
+    return {
+        "prior": cfg.prior.name,
+        "n_components": cfg.prior.get("n_components", 0),
+        "latent_dim": cfg.prior.get("latent_dim", 0),
+        "category": cfg.data.category,
+        "db": cfg.data.db,
+        "markerset": cfg.markerset.name,
+        "fps": cfg.data.fps,
+        "window": cfg.recon.window,
+        "solver": cfg.recon.solver,
+        "noise_cm": cfg.eval.noise_cm,
+        "dropout": cfg.eval.dropout,
+        "group": cfg.eval.group,
+        "skeleton": cfg.eval.skeleton,
+    }
+
+
 def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
     """Run (or skip, if already done) the job `cfg`; returns its metrics."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     done = out / DONE
-    if done.exists() and not cfg.eval.force:
+    if done.exists() and not cfg.eval.force and not cfg.eval.dry_run:
         log.info("already done: %s", done)
         return json.loads(done.read_text())
     t_start = time.perf_counter()
@@ -77,9 +103,33 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
     _atomic_write(out / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     cat = Catalog.read(cfg.data.root, cfg.data.catalog)
     cache = Path(cfg.paths.cache)
-    splits = make_splits(
-        cat, cfg.data.category, cfg.data.db, cfg.eval.folds, cfg.eval.max_test_clips, cfg.eval.seed
+    hparams = job_hparams(cfg)
+    try:
+        splits = make_splits(
+            cat,
+            cfg.data.category,
+            cfg.data.db,
+            cfg.eval.folds,
+            cfg.eval.max_test_clips,
+            cfg.eval.seed,
+            group=cfg.eval.group,
+            min_train_takes=cfg.eval.min_train_takes,
+        )
+    except TooFewTrainingTakes as e:
+        # the cell has no answer under this protocol: say so in the table, not a crash
+        skipped = {"job": hparams, "skipped": str(e), "joints": list(canonical.JOINTS[1:])}
+        _atomic_write(out / "splits.json", json.dumps({"folds": [], "skipped": str(e)}))
+        if not cfg.eval.dry_run:
+            _atomic_write(done, json.dumps(skipped, indent=1))
+        print(f"skipped: {e}")
+        return skipped
+    check_disjoint(splits)
+    _atomic_write(
+        out / "splits.json",
+        json.dumps({"group": cfg.eval.group, "folds": [s.as_dict() for s in splits]}, indent=1),
     )
+    if cfg.eval.dry_run:
+        return {"job": hparams, "dry_run": True, "folds": len(splits)}
 
     def load(clips):
         return load_canonical(
@@ -89,12 +139,17 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
     markerset = markerset_from_dict(OmegaConf.to_container(cfg.markerset, resolve=True))
     recon_cfg = ReconConfig(**OmegaConf.to_container(cfg.recon, resolve=True))
     rng = np.random.default_rng(cfg.eval.seed)
-    # One pose layout for the job (the joints that move anywhere in its training clips), so that
-    # all folds' sequences can be reconstructed in one batch, each row with its fold's prior.
-    pool = {c.key: c for s in splits for c in s.train}
-    feat = PoseFeaturizer.fit(load(list(pool.values())))
+    # One pose layout for every job (all 21 joints; fitted on no clips, so no test clip shapes
+    # it), so that all folds' sequences are reconstructed in one batch, each with its prior.
+    feat = PoseFeaturizer.full(len(canonical.JOINTS))
     priors, items, folds_info = [], [], []
     for g, split in enumerate(splits):
+        print(
+            f"fold {g + 1}/{len(splits)}: {len(split.test)} test clip(s), "
+            f"{prior_config(cfg)['name'] if prior_config(cfg) else 'no'} prior on "
+            f"{len(split.train)} training clips",
+            flush=True,
+        )
         prior, _, info = fit_or_load(
             prior_config(cfg),
             split.train,
@@ -118,7 +173,10 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
                 burst_frames=cfg.eval.burst_frames,
                 rng=rng,
             )
-            items.append(TestItem(g, ref, pos, rot))
+            body = None
+            if cfg.eval.skeleton == "template":
+                body, _ = template_skeleton(pos, markerset)
+            items.append(TestItem(g, ref, pos, rot, body))
     reconstructor = Reconstructor(
         feat,
         None if priors[0] is None else priors,
@@ -126,22 +184,18 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
         items[-1].reference.skeleton,
         recon_cfg,
     )
-    moving = list(feat.moving)  # the rotation error averages over these (the root tilt apart)
-    hparams = {
-        "prior": cfg.prior.name,
-        "n_components": cfg.prior.get("n_components", 0),
-        "latent_dim": cfg.prior.get("latent_dim", 0),
-        "category": cfg.data.category,
-        "db": cfg.data.db,
-        "markerset": cfg.markerset.name,
-        "fps": cfg.data.fps,
-        "window": cfg.recon.window,
-        "solver": cfg.recon.solver,
-        "noise_cm": cfg.eval.noise_cm,
-        "dropout": cfg.eval.dropout,
-    }
+    # the same 21 joints in every job; "free": those no marker sits on
+    joints = list(range(1, len(canonical.JOINTS)))
+    pinned = {canonical.JOINTS.index(m.joint) for m in markerset.markers}
+    free = [j for j in joints if j not in pinned]
     module = ReconstructionEvaluator(
-        reconstructor, list(canonical.JOINTS), moving, hparams, cfg.eval.figures, cfg.eval.video
+        reconstructor,
+        list(canonical.JOINTS),
+        joints,
+        hparams,
+        cfg.eval.figures,
+        cfg.eval.video,
+        free_joints=free,
     )
     loader = DataLoader(
         TestSequences(items),
@@ -169,6 +223,11 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
     if cfg.eval.save_bvh:
         _save_bvhs(out / "bvh", module)
     _atomic_write(done, json.dumps(s, indent=1))
+    print(
+        f"err {s['err_deg']:.2f} deg/joint ({s['mpjpe_cm']:.2f} cm MPJPE) over {s['clips']} "
+        f"clips: {done}",
+        flush=True,
+    )
     return s
 
 
@@ -193,4 +252,4 @@ def _save_bvhs(folder: Path, module: ReconstructionEvaluator) -> None:
     for item, local, root in module.results:
         ref = item.reference
         name = ref.name.replace("/", "__")
-        save_bvh(Motion(name, ref.fps, ref.skeleton, root, local), folder / f"{name}.bvh")
+        save_bvh(Motion(name, ref.fps, item.body, root, local), folder / f"{name}.bvh")

@@ -15,6 +15,7 @@ from torch.utils.data import Dataset, Sampler
 from motionprior.evaluation.metrics import SequenceErrors, sequence_errors, summarize
 from motionprior.motion import Motion
 from motionprior.reconstruct import Reconstructor, sequences_from_markers
+from motionprior.skeleton import Skeleton
 
 
 @dataclass
@@ -23,6 +24,11 @@ class TestItem:
     reference: Motion  # canonical reference motion
     positions: np.ndarray  # (T, M, 3) marker input, NaN where missing
     rotations: np.ndarray | None  # (T, M, 3, 3)
+    skeleton: Skeleton | None = None  # the body the solver is given (None: the reference's own)
+
+    @property
+    def body(self) -> Skeleton:
+        return self.reference.skeleton if self.skeleton is None else self.skeleton
 
 
 class TestSequences(Dataset):
@@ -60,6 +66,7 @@ class ReconstructionEvaluator(L.LightningModule):
 
     reconstructor:  holds every fold's prior; a batch row uses its item's fold.
     summary_joints: the joints the rotation error averages over.
+    free_joints:    those of them no marker sits on.
     """
 
     def __init__(
@@ -70,11 +77,13 @@ class ReconstructionEvaluator(L.LightningModule):
         hparams: dict,
         figures: bool = True,
         video: bool = False,
+        free_joints: list[int] | None = None,
     ):
         super().__init__()
         self.reconstructor = reconstructor
         self.joint_names = joint_names
         self.summary_joints = summary_joints
+        self.free_joints = free_joints
         self.run_hparams = hparams
         self.figures = figures
         self.video = video
@@ -88,7 +97,7 @@ class ReconstructionEvaluator(L.LightningModule):
 
         rec = self.reconstructor
         seq = sequences_from_markers(
-            [it.reference.skeleton for it in batch],
+            [it.body for it in batch],
             [it.positions for it in batch],
             None if batch[0].rotations is None else [it.rotations for it in batch],
             [it.reference.name for it in batch],
@@ -103,7 +112,7 @@ class ReconstructionEvaluator(L.LightningModule):
             n = item.reference.num_frames
             local = out.local_rotations[b, :n].cpu().numpy()
             root = out.root_positions[b, :n].cpu().numpy()
-            e = sequence_errors(item.reference, local, root)
+            e = sequence_errors(item.reference, local, root, item.skeleton)
             errs.append(e)
             self.results.append((item, local, root))
             self.solver_stats["frames"] += n
@@ -113,7 +122,7 @@ class ReconstructionEvaluator(L.LightningModule):
         self.log("batch/err_deg", batch_err, batch_size=len(batch), prog_bar=True)
 
     def on_test_epoch_end(self) -> None:
-        s = summarize(self.errors, self.summary_joints, self.joint_names)
+        s = summarize(self.errors, self.summary_joints, self.joint_names, self.free_joints)
         s["solver_fps"] = self.solver_stats["frames"] / max(self.solver_stats["seconds"], 1e-9)
         s["job_label"] = f"{self.run_hparams.get('prior')} / {self.run_hparams.get('db')} db"
         s["solver_iterations_per_frame"] = self.solver_stats["iterations"] / max(
@@ -129,7 +138,9 @@ class ReconstructionEvaluator(L.LightningModule):
         for name, v in s["per_joint_cm"].items():
             tb.add_scalar(f"err_cm/{name}", v, 0)
         headline = {
-            k: s[k] for k in ("err_deg", "err_cm", "root_cm", "root_deg", "jitter", "solver_fps")
+            k: s[k]
+            for k in ("err_deg", "mpjpe_cm", "mpjre_deg", "root_cm", "jerk", "solver_fps")
+            if k in s
         }
         for k, v in headline.items():
             tb.add_scalar(f"summary/{k}", v, 0)

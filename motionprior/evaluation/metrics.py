@@ -1,15 +1,28 @@
-"""Reconstruction errors: degrees per joint angle per frame, cm per joint, root, jitter."""
+"""Reconstruction errors: degrees per joint angle per frame, cm per joint, root, jitter.
+
+The paper's figure is the geodesic angle between reconstructed and reference local rotations,
+in degrees, averaged over the 21 non-root canonical joints (the same set in every job) and the
+frames. Beside it, the sparse-tracker literature's figures (AvatarPoser, AGRoL):
+MPJPE (cm, world-frame joint positions, no alignment), MPJRE (degrees: mean absolute
+difference of the axis-angle components of the 22 joints' rotations, the root's global
+orientation and the 21 local ones) and jitter (mean jerk of the joint positions, m/s^3,
+computed at 60 Hz; the literature prints it in 10^2 m/s^3).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+import roma
 import torch
 
 from motionprior.kinematics import ForwardKinematics
 from motionprior.motion import Motion
 from motionprior.rotations import rotation_angle
+from motionprior.skeleton import Skeleton
+
+JITTER_FPS = 60.0
 
 
 @dataclass
@@ -20,6 +33,9 @@ class SequenceErrors:
     pos_cm:   (T, J) distance between reconstructed and reference joint positions.
     root_cm:  (T,) root position error.
     jitter:   (2,) mean joint acceleration (m/s^2) of the reconstruction and of the reference.
+    rotvec_abs_deg: (T, J) mean absolute axis-angle component difference per joint (MPJRE's
+              term; the root's is its global orientation).
+    jerk:     (2,) mean jerk (m/s^3) at 60 Hz of the reconstruction and of the reference.
     """
 
     name: str
@@ -27,28 +43,49 @@ class SequenceErrors:
     pos_cm: np.ndarray
     root_cm: np.ndarray
     jitter: np.ndarray
+    rotvec_abs_deg: np.ndarray | None = None
+    jerk: np.ndarray | None = None
 
 
 def sequence_errors(
-    reference: Motion, local_rotations: np.ndarray, root_positions: np.ndarray
+    reference: Motion,
+    local_rotations: np.ndarray,
+    root_positions: np.ndarray,
+    skeleton: Skeleton | None = None,
 ) -> SequenceErrors:
+    """Errors of a reconstruction (local_rotations (T, J, 3, 3), root_positions (T, 3)).
+
+    skeleton: the body the reconstruction was solved on (default the reference's own): its
+    joint positions come from it, so a template-body reconstruction pays for wrong bones.
+    """
     T = reference.num_frames
     rec = local_rotations[:T]
     rot = np.degrees(rotation_angle(np.swapaxes(reference.local_rotations, -1, -2) @ rec))
-    fk = ForwardKinematics(reference.skeleton)
-    p_ref, _ = fk(
+    p_ref, _ = ForwardKinematics(reference.skeleton)(
         torch.as_tensor(reference.root_positions), torch.as_tensor(reference.local_rotations)
     )
-    p_rec, _ = fk(torch.as_tensor(root_positions[:T]), torch.as_tensor(rec))
+    p_rec, _ = ForwardKinematics(skeleton or reference.skeleton)(
+        torch.as_tensor(root_positions[:T]), torch.as_tensor(rec)
+    )
     p_ref, p_rec = p_ref.numpy(), p_rec.numpy()
     pos = 100.0 * np.linalg.norm(p_rec - p_ref, axis=-1)
+    rotvec = np.degrees(
+        np.abs(_rotvec(rec) - _rotvec(reference.local_rotations)).mean(axis=-1)
+    )  # (T, J)
     return SequenceErrors(
         reference.name,
         rot,
         pos,
         pos[:, 0],
         np.array([_jitter(p_rec, reference.fps), _jitter(p_ref, reference.fps)]),
+        rotvec,
+        np.array([jerk(p_rec, reference.fps), jerk(p_ref, reference.fps)]),
     )
+
+
+def _rotvec(r: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations -> (..., 3) rotation vectors (angle in [0, pi])."""
+    return roma.rotmat_to_rotvec(torch.as_tensor(r)).numpy()
 
 
 def _jitter(positions: np.ndarray, fps: float) -> float:
@@ -58,18 +95,53 @@ def _jitter(positions: np.ndarray, fps: float) -> float:
     return float(np.linalg.norm(acc, axis=-1).mean())
 
 
-def summarize(errors: list[SequenceErrors], joints: list[int], names: list[str]) -> dict:
+def jerk(positions: np.ndarray, fps: float, at_fps: float = JITTER_FPS) -> float:
+    """Mean jerk (m/s^3) of (T, J, 3) positions, resampled (linearly) to `at_fps` first, so
+    clips of any rate compare with the 60 Hz figures of the literature. Motion slower than
+    `at_fps` is not upsampled (interpolation kinks would be counted as jerk): native rate."""
+    T = positions.shape[0]
+    at_fps = min(at_fps, fps)
+    t = np.arange(0.0, (T - 1) / fps + 1e-9, 1.0 / at_fps)
+    if t.size < 4:
+        return 0.0
+    src = np.arange(T) / fps
+    flat = positions.reshape(T, -1)
+    p = np.stack([np.interp(t, src, flat[:, i]) for i in range(flat.shape[1])], axis=1)
+    p = p.reshape(t.size, *positions.shape[1:])
+    d3 = (p[3:] - 3 * p[2:-1] + 3 * p[1:-2] - p[:-3]) * at_fps**3
+    return float(np.linalg.norm(d3, axis=-1).mean())
+
+
+def summarize(
+    errors: list[SequenceErrors],
+    joints: list[int],
+    names: list[str],
+    free_joints: list[int] | None = None,
+) -> dict:
     """Frame-weighted means over all sequences (each frame of each clip counts once).
 
-    `joints`: the joints the rotation error averages over (the moving, non-root joints).
+    `joints`: the joints the rotation error averages over (the 21 non-root canonical joints);
+    `free_joints`: those of them no marker sits on (`err_deg_free`).
     """
     rot = np.concatenate([e.rot_deg for e in errors])  # (sum T, J)
     pos = np.concatenate([e.pos_cm for e in errors])
     frames = np.array([e.rot_deg.shape[0] for e in errors])
     jit = np.array([e.jitter for e in errors])
     per_clip = np.array([e.rot_deg[:, joints].mean() for e in errors])
+    extra = {}
+    if all(e.rotvec_abs_deg is not None for e in errors):
+        extra["mpjre_deg"] = float(np.concatenate([e.rotvec_abs_deg for e in errors]).mean())
+        jerks = np.array([e.jerk for e in errors])
+        extra["jerk"] = float((jerks[:, 0] * frames).sum() / frames.sum())
+        extra["jerk_ref"] = float((jerks[:, 1] * frames).sum() / frames.sum())
+    if free_joints:
+        extra["err_deg_free"] = float(rot[:, free_joints].mean())
+        extra["joints_free"] = [names[j] for j in free_joints]
     return {
         "err_deg": float(rot[:, joints].mean()),
+        "joints": [names[j] for j in joints],
+        "mpjpe_cm": float(pos.mean()),
+        **extra,
         "err_cm": float(pos.mean()),
         "root_cm": float(pos[:, 0].mean()),
         "root_deg": float(rot[:, 0].mean()),

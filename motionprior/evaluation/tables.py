@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 from pathlib import Path
 
 from motionprior.evaluation.protocol import PAPER_CATEGORIES
@@ -38,12 +39,21 @@ def collect(sweep_dir: str | Path) -> list[dict]:
 
 
 def grid(jobs: list[dict], markerset: str, metric: str = "err_deg") -> dict:
-    """{(prior, db, category): value} for one markerset (the last job wins on duplicates)."""
+    """{(prior, db, category): value} for one markerset (the last job wins on duplicates).
+
+    A job the protocol could not run (too few training takes) is NaN: printed "n/a".
+    """
     return {
-        (j["prior"], j["db"], j["category"]): j["metrics"][metric]
+        (j["prior"], j["db"], j["category"]): j["metrics"].get(metric, math.nan)
         for j in jobs
         if j["markerset"] == markerset
     }
+
+
+def _fmt(v: float | None, fmt: str) -> str:
+    if v is None:
+        return "—"
+    return "n/a" if math.isnan(v) else fmt.format(v)
 
 
 def _rows(cells: dict, fmt: str) -> list[list[str]]:
@@ -52,9 +62,7 @@ def _rows(cells: dict, fmt: str) -> list[list[str]]:
     for p in priors:
         for db, label in DBS:
             vals = [cells.get((p, db, c)) for c in PAPER_CATEGORIES]
-            rows.append(
-                [PRIOR_NAMES[p], label] + ["—" if v is None else fmt.format(v) for v in vals]
-            )
+            rows.append([PRIOR_NAMES[p], label] + [_fmt(v, fmt) for v in vals])
     return rows
 
 
@@ -81,9 +89,14 @@ def tables(
     jobs: list[dict], which: str = "3", metric: str = "err_deg"
 ) -> dict[str, tuple[str, str]]:
     """name -> (markdown, csv) for Table 2 (full18), Table 3 (sparse6) and the ratio."""
-    unit = {"err_deg": "degrees per joint angle per frame", "err_cm": "cm per joint per frame"}.get(
-        metric, metric
-    )
+    unit = {
+        "err_deg": "degrees per joint angle per frame, 21 joints",
+        "err_deg_free": "degrees per joint angle per frame, the joints without a marker",
+        "err_cm": "cm per joint per frame",
+        "mpjpe_cm": "MPJPE, cm",
+        "mpjre_deg": "MPJRE, degrees",
+        "jerk": "jitter: mean jerk at 60 Hz, m/s^3",
+    }.get(metric, metric)
     full, sparse = grid(jobs, "full18", metric), grid(jobs, "sparse6", metric)
     out = {}
     if which in ("2", "3"):
@@ -98,7 +111,7 @@ def tables(
             markdown(f"Table 3: reconstruction error with sparse6 markers ({unit})", rows),
             to_csv(rows),
         )
-        ratio = {k: v / full[k] for k, v in sparse.items() if full.get(k)}
+        ratio = {k: v / full[k] for k, v in sparse.items() if full.get(k)}  # NaN stays n/a
         rows = _rows(ratio, "{:.2f}")
         out["table3_ratio"] = (
             markdown(
@@ -126,13 +139,15 @@ def robustness_table(jobs: list[dict], metric: str = "err_deg") -> tuple[str, st
     """Rows: priors; columns: (noise, occlusion) settings of a robustness sweep."""
     settings = sorted({(j["noise_cm"], j["dropout"]) for j in jobs})
     priors = [p for p in PRIOR_ORDER if any(j["prior"] == p for j in jobs)]
-    cells = {(j["prior"], j["noise_cm"], j["dropout"]): j["metrics"][metric] for j in jobs}
+    cells = {
+        (j["prior"], j["noise_cm"], j["dropout"]): j["metrics"].get(metric, math.nan) for j in jobs
+    }
     head = ["Prior"] + [f"noise {n:g} cm/deg, {100 * d:g}% missing" for n, d in settings]
     lines = ["| " + " | ".join(head) + " |", "|---|" + "---:|" * len(settings)]
     rows = []
     for p in priors:
         vals = [cells.get((p, n, d)) for n, d in settings]
-        row = [PRIOR_NAMES[p]] + ["—" if v is None else f"{v:.2f}" for v in vals]
+        row = [PRIOR_NAMES[p]] + [_fmt(v, "{:.2f}") for v in vals]
         rows.append(row)
         lines.append("| " + " | ".join(row) + " |")
     buf = io.StringIO()
