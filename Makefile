@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 export MOTIONPRIOR_DATA ?= $(abspath ../shared/data)
 
-.PHONY: install test test-fast lint bench smoke table2 table3 table3-loo sweep-kd robustness clean
+.PHONY: install test test-fast lint bench smoke table2 table3 table3-loo table3-source table3-template splits sweep-kd robustness clean
 
 install: $(VENV)/.installed
 
@@ -45,6 +45,29 @@ table3: install
 table3-loo: install
 	$(PAPER) data.db=self eval.folds=loo hydra.sweep.dir=runs/paper_loo > runs/paper-loo.log 2>&1
 	$(VENV)/bin/motionprior-tables runs/paper_loo --table 3
+
+# Stricter: hold out whole sources (capture setups; eval.group=source), one fold per source
+# group. A category of one source has no self database: its cells print n/a.
+table3-source: install
+	$(MAKE) -j2 source-self source-whole
+	$(VENV)/bin/motionprior-tables runs/paper_source --table 3-only
+
+source-%:
+	@mkdir -p runs
+	$(PAPER) markerset=sparse6 eval.group=source eval.folds=loo data.db=$* hydra.sweep.dir=runs/paper_source > runs/paper_source-$*.log 2>&1
+
+# No oracle skeleton: the solver gets a template body scaled to the markers (same priors as table3).
+table3-template: install
+	$(MAKE) -j2 template-self template-whole
+	$(VENV)/bin/motionprior-tables runs/paper_template --table 3-only
+
+template-%:
+	@mkdir -p runs
+	$(PAPER) markerset=sparse6 eval.skeleton=template data.db=$* hydra.sweep.dir=runs/paper_template > runs/paper_template-$*.log 2>&1
+
+# Every job's splits.json for the paper grid, nothing loaded or fitted (seconds).
+splits: install
+	$(PAPER) eval.dry_run=true hydra.sweep.dir=runs/paper_splits
 
 paper-full18-%:
 	@mkdir -p runs

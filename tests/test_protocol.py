@@ -207,3 +207,16 @@ def test_template_skeleton_replaces_the_oracle_bones(tmp_path):
     assert tpl["job"]["skeleton"] == "template" and own["job"]["skeleton"] == "subject"
     # the golf subjects are not the template's size: their joints land elsewhere
     assert tpl["mpjpe_cm"] > own["mpjpe_cm"]
+
+
+def test_a_cell_the_protocol_cannot_fill_prints_n_a():
+    from motionprior.evaluation.tables import tables
+
+    job = {"prior": "fa", "category": "golf", "markerset": "sparse6"}
+    jobs = [
+        {**job, "db": "self", "metrics": {"skipped": "fold 0 leaves 1 training take"}},
+        {**job, "db": "whole", "metrics": {"err_deg": 9.5}},
+    ]
+    md = tables(jobs, "3-only")["table3"][0]
+    assert "| Factor Analysis | Self db | — | — | — | n/a |" in md
+    assert "|  | Whole db | — | — | — | 9.50 |" in md

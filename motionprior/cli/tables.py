@@ -18,7 +18,12 @@ from motionprior.evaluation.tables import (
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="motionprior-tables", description=__doc__)
     p.add_argument("sweep_dir")
-    p.add_argument("--table", choices=["2", "3"], default="3")
+    p.add_argument(
+        "--table",
+        choices=["2", "3", "3-only"],
+        default="3",
+        help="2: full18; 3: full18, sparse6 and their ratio; 3-only: sparse6 alone",
+    )
     p.add_argument(
         "--metric",
         default="err_deg",
@@ -49,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
         suffix = "" if args.metric == "err_deg" else f"_{args.metric}"
         (out / f"{name}{suffix}.md").write_text(md + "\n")
         (out / f"{name}{suffix}.csv").write_text(csv_text)
-    markersets = ["full18"] + (["sparse6"] if args.table == "3" else [])
+    markersets = {"2": ["full18"], "3": ["full18", "sparse6"], "3-only": ["sparse6"]}[args.table]
     priors = [p for p in PRIOR_ORDER if any(j["prior"] == p for j in jobs)]
     gaps = missing_cells(jobs, markersets, priors)
     if gaps:

@@ -99,18 +99,19 @@ def tables(
     }.get(metric, metric)
     full, sparse = grid(jobs, "full18", metric), grid(jobs, "sparse6", metric)
     out = {}
-    if which in ("2", "3"):
+    if which in ("2", "3"):  # "3-only": Table 3 without its full18 half
         rows = _rows(full, "{:.2f}")
         out["table2"] = (
             markdown(f"Table 2: reconstruction error with full18 markers ({unit})", rows),
             to_csv(rows),
         )
-    if which == "3":
+    if which in ("3", "3-only"):
         rows = _rows(sparse, "{:.2f}")
         out["table3"] = (
             markdown(f"Table 3: reconstruction error with sparse6 markers ({unit})", rows),
             to_csv(rows),
         )
+    if which == "3":
         ratio = {k: v / full[k] for k, v in sparse.items() if full.get(k)}  # NaN stays n/a
         rows = _rows(ratio, "{:.2f}")
         out["table3_ratio"] = (
