@@ -107,10 +107,14 @@ def test_one_job_writes_metrics_csv_and_tensorboard(tmp_path, data_dir):
     start = hp["_hparams_/session_start_info"]
     assert b"golf" in start and b"sparse6" in start
     assert any(t.startswith("errors/per_joint_deg") for t in ea.Tags()["images"])
-    # the same job again: skipped (done marker), and its priors come from the cache
-    t0 = time.perf_counter()
+
+    # the same job again: skipped (done marker) -- it rewrites nothing, not even config.yaml
+    def stamps() -> dict:  # files are written to a temporary name and renamed: a new inode
+        return {f: (f.stat().st_ino, f.stat().st_mtime_ns) for f in out.iterdir() if f.is_file()}
+
+    written = stamps()
     again = run_job(cfg, out)
-    assert again == m and time.perf_counter() - t0 < 2.0
+    assert again == m and stamps() == written
     m2 = run_job(cfg_for([*TINY, "prior=fa", "markerset=full18"], tmp_path), tmp_path / "job2")
     assert all(f["cached"] for f in m2["folds"])
 

@@ -1,12 +1,10 @@
 """The structured per-frame solver (motionprior.gauss_newton, `recon=gn`): its Jacobians against
 autograd, its energy against FrameEnergy, and its reconstructions of a held-out real walk
-against L-BFGS (`recon=lbfgs`): accuracy, energies, speed and robustness."""
+against L-BFGS (`recon=lbfgs`): accuracy, energies and robustness (speed: bench/bench_gn.py)."""
 
 from __future__ import annotations
 
 import dataclasses
-import statistics
-import time
 
 import numpy as np
 import pytest
@@ -255,47 +253,6 @@ def test_gn_matches_lbfgs_on_a_held_out_walk(walks):
     assert err_gn <= 1.05 * err_lb
     assert d.mean() <= 1e-3 and d.max() <= 1e-3 * lb.f.abs().max()
     assert np.isfinite(out_gn.local_rotations.numpy()).all()
-
-
-def frame_times(rec: Reconstructor, seq, frames: int) -> list[float]:
-    """CPU seconds (this thread) of each warm frame solve, frames 1..frames-1."""
-    solver = rec.start(seq.skeletons)
-    out = []
-    for t in range(frames):
-        rot = None if seq.rotations is None else seq.rotations[:, t]
-        t0 = time.thread_time()
-        solver.step(seq.positions[:, t], rot)
-        out.append(time.thread_time() - t0)
-    return out[1:]
-
-
-def test_gn_is_3x_faster_than_lbfgs(walks):
-    """One thread, warm frames: GN at least 3x faster per frame than L-BFGS, for one sequence
-    and for 64 (CPU time of the solving thread, which other jobs on the machine disturb less
-    than wall time; medians over frames, best of two runs). Accuracy: the previous test."""
-    feat, prior, test = walks
-    ms = load_markerset("sparse6")
-    pos, rot = synthesize_markers(test, ms)
-    B, T = 64, 12
-    starts = np.linspace(0, test.num_frames - T, B).astype(int)
-    one = sequences_from_markers([test.skeleton], [pos], [rot])
-    many = sequences_from_markers(
-        [test.skeleton] * B, [pos[s : s + T] for s in starts], [rot[s : s + T] for s in starts]
-    )
-    med = {}
-    for name in ("lbfgs", "gn"):
-        rec = Reconstructor(feat, prior, ms, test.skeleton, recon_config(name))
-        med[name] = [
-            min(statistics.median(frame_times(rec, one, 40)) for _ in range(2)),
-            min(statistics.median(frame_times(rec, many, T)) for _ in range(2)),
-        ]
-    ratio = [a / b for a, b in zip(med["lbfgs"], med["gn"], strict=True)]
-    print(
-        f"\nper frame, 1 sequence: L-BFGS {1e3 * med['lbfgs'][0]:.1f} ms, GN "
-        f"{1e3 * med['gn'][0]:.1f} ms ({ratio[0]:.1f}x); {B} sequences: L-BFGS "
-        f"{1e3 * med['lbfgs'][1]:.0f} ms, GN {1e3 * med['gn'][1]:.0f} ms ({ratio[1]:.1f}x)"
-    )
-    assert min(ratio) >= 3.0
 
 
 def test_missing_markers_and_plain_ik(walks):

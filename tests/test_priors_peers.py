@@ -1,4 +1,5 @@
-"""scikit-learn as oracle: same model, same start -> same likelihood; responsibilities agree."""
+"""scikit-learn as oracle: same model, same start -> the same likelihood to 1e-6 relative;
+responsibilities agree."""
 
 from __future__ import annotations
 
@@ -24,6 +25,18 @@ def bvh_windows(data_dir):
     return real_windows(data_dir, BVH_CLIPS)
 
 
+@pytest.fixture(scope="module")
+def pc_windows(windows):
+    """The ASF windows projected on their 10 leading principal components. The raw windows
+    have exactly singular per-component covariances (a 1-DOF joint's rotation vector keeps a
+    fixed axis, and joints that a clip never moves), so a full-covariance ML fit does not exist
+    there and each library's regulariser (we floor eigenvalues, sklearn adds reg_covar) would
+    decide the answer; on these 10 coordinates every component's covariance is well inside the
+    positive definite cone and the two EMs fit the same, unregularised model."""
+    Xc = windows - windows.mean(0)
+    return (Xc @ torch.linalg.svd(Xc, full_matrices=False).Vh[:10].T).contiguous()
+
+
 def sklearn_precisions(prior, kind: str) -> np.ndarray:
     cov = prior.covariance_matrices().numpy()
     if kind == "full":
@@ -34,59 +47,78 @@ def sklearn_precisions(prior, kind: str) -> np.ndarray:
     return 1.0 / cov[:, 0, 0]
 
 
+def rel(a: float, b: float) -> float:
+    return abs(a - b) / abs(b)
+
+
 @pytest.mark.parametrize("name", ["full", "diag", "isotropic"])
-def test_mixtures_reach_the_sklearn_likelihood_from_the_same_start(name, windows):
+def test_mixtures_reach_the_sklearn_likelihood_from_the_same_start(name, windows, pc_windows):
     kind = SKLEARN_TYPE[name]
-    # reg_covar 1e-8: sklearn adds it to the variances, we floor them at it; on these windows
-    # (pairs of nearly equal poses, eigenvalues down to ~1e-7) 1e-6 would make that difference
-    # visible and this test is about the EM, not the regulariser
-    kw = {"n_components": 4, "reg_covar": 1e-8}
-    start = build_prior(name, max_iter=0, **kw).fit(windows)  # k-means++ start, no EM step
-    ours = build_prior(name, max_iter=500, tol=1e-9, **kw).fit(windows)
+    X = pc_windows if name == "full" else windows
+    # The same model: sklearn with reg_covar=0 (plain ML); ours needs a positive floor, 1e-12,
+    # and it must never bind (asserted below), so neither regulariser changes the fit
+    kw = {"n_components": 4, "reg_covar": 1e-12}
+    start = build_prior(name, max_iter=0, **kw).fit(X)  # k-means++ start, no EM step
+    ours = build_prior(name, max_iter=1000, tol=1e-10, **kw).fit(X)
     sk = GaussianMixture(
         4,
         covariance_type=kind,
         weights_init=start.weights.numpy(),
         means_init=start.means.numpy(),
         precisions_init=sklearn_precisions(start, kind),
-        reg_covar=1e-8,
-        tol=1e-9,
-        max_iter=500,
+        reg_covar=0.0,
+        tol=1e-10,
+        max_iter=1000,
         init_params="random_from_data",  # overridden by the three *_init above
-    ).fit(windows.numpy())
-    a, b = ours.score(windows), sk.score(windows.numpy())
+    ).fit(X.numpy())
+    assert ours.converged_ and sk.converged_
+    for p in (start, ours):
+        assert torch.linalg.eigvalsh(p.covariance_matrices()).min() > 1e6 * kw["reg_covar"]
+    a, b = ours.score(X), sk.score(X.numpy())
     print(
-        f"\n{name:<10} ours {a:.6f}  sklearn GaussianMixture({kind!r}) {b:.6f}  "
-        f"rel {(a - b) / abs(b):+.2e}"
+        f"\n{name:<10} ours {a:.9f} ({ours.n_iter_} it)  sklearn GaussianMixture({kind!r}) "
+        f"{b:.9f} ({sk.n_iter_} it)  rel {(a - b) / abs(b):+.2e}"
     )
-    assert abs(a - b) <= 5e-3 * abs(b)
+    assert rel(a, b) <= 1e-6
 
 
 def test_fa_single_component_matches_sklearn_factor_analysis(bvh_windows):
     # BVH windows: every joint has 3 DOF. On the ASF windows 1-DOF joints give exactly collinear
     # columns (Heywood cases) where both FA fits stall in different corners of a flat optimum.
+    # The same model: both floor Psi at 1e-12 (sklearn's fixed SMALL, our reg_covar). Different
+    # algorithms (our EM on [L, Psi], sklearn's SVD fixed point on Psi) meet at the optimum, so
+    # both run to tight tolerances: EM's linear convergence needs ~3500 iterations for 1e-10.
     X = bvh_windows
-    ours = build_prior("fa", n_components=1, latent_dim=5, reg_covar=1e-12, tol=1e-7, max_iter=3000)
+    ours = build_prior(
+        "fa", n_components=1, latent_dim=5, reg_covar=1e-12, tol=1e-10, max_iter=20_000
+    )
     ours.fit(X)
-    sk = FactorAnalysis(n_components=5, tol=1e-6, max_iter=3000, random_state=0).fit(X.numpy())
+    sk = FactorAnalysis(n_components=5, tol=1e-9, max_iter=20_000, svd_method="lapack")
+    sk.fit(X.numpy())  # lapack: the exact SVD (the default randomized one is approximate)
+    assert ours.converged_ and sk.n_iter_ < 20_000
     a, b = ours.score(X), sk.score(X.numpy())
-    print(f"\nfa K=1 ours {a:.6f}  sklearn FactorAnalysis {b:.6f}  rel {(a - b) / abs(b):+.2e}")
-    assert abs(a - b) <= 1e-3 * abs(b)
+    print(f"\nfa K=1 ours {a:.9f}  sklearn FactorAnalysis {b:.9f}  rel {(a - b) / abs(b):+.2e}")
+    assert rel(a, b) <= 1e-6
 
 
 @pytest.mark.parametrize("source", ["asf", "bvh"])
 def test_ppca_single_component_matches_sklearn_pca(source, windows, bvh_windows):
     X = windows if source == "asf" else bvh_windows
+    n = X.shape[0]
     ours = build_prior(
-        "ppca", n_components=1, latent_dim=5, reg_covar=1e-12, tol=1e-8, max_iter=2000
+        "ppca", n_components=1, latent_dim=5, reg_covar=1e-12, tol=1e-10, max_iter=2000
     )
     ours.fit(X)
-    sk = PCA(n_components=5).fit(X.numpy())
+    sk = PCA(n_components=5, svd_solver="full").fit(X.numpy())
+    # sklearn's probabilistic PCA uses the unbiased covariance (divides by n - 1); the ML model
+    # (ours, Tipping & Bishop) divides by n: rescale its variances to the same model
+    sk.explained_variance_ *= (n - 1) / n
+    sk.noise_variance_ *= (n - 1) / n
     a, b = ours.score(X), sk.score(X.numpy())
-    print(f"\nppca K=1 {source} ours {a:.6f}  sklearn PCA {b:.6f}  rel {(a - b) / abs(b):+.2e}")
-    assert abs(a - b) <= 1e-3 * abs(b)
+    print(f"\nppca K=1 {source} ours {a:.9f}  sklearn PCA {b:.9f}  rel {(a - b) / abs(b):+.2e}")
+    assert rel(a, b) <= 1e-6
     # the ML noise is the mean of the discarded eigenvalues
-    assert float(ours.noise[0]) == pytest.approx(sk.noise_variance_, rel=1e-3)
+    assert float(ours.noise[0]) == pytest.approx(sk.noise_variance_, rel=1e-6)
 
 
 def test_responsibilities_match_sklearn_with_uneven_weights():
