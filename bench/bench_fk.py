@@ -36,7 +36,10 @@ def main() -> None:
     idx = np.arange(BATCH) % m.num_frames
     local64, root64 = m.local_rotations[idx], m.root_positions[idx]
     fk = ForwardKinematics(m.skeleton)
-    print(f"  {m.skeleton.num_joints}-joint CMU skeleton, batch {BATCH} poses of CMU 01_01")
+    print(
+        f"  {m.skeleton.num_joints}-joint CMU skeleton, batch {BATCH} poses of CMU 01_01, "
+        f"{torch.get_num_threads()} threads"
+    )
     t_np = best_time(lambda: numpy_fk(m.skeleton.parents, m.skeleton.offsets, root64, local64))
     for dtype in (torch.float32, torch.float64):
         local = torch.as_tensor(local64, dtype=dtype)
@@ -50,12 +53,15 @@ def main() -> None:
 
         t_fb = best_time(fwd_bwd, repeat=10)
         name = str(dtype).split(".")[-1]
-        print(
-            row(f"forward, {name} (poses/s)", BATCH / t_fwd, BATCH / t_np, "poses/s", "numpy loop")
-        )
-        print(row(f"forward+backward from rotvecs, {name}", BATCH / t_fb, None, "poses/s"))
+        label = f"forward, {name}, best of 20 (numpy: of 3)"
+        print(row(label, BATCH / t_fwd, BATCH / t_np, "poses/s", "numpy loop"))
+        label = f"forward+backward from rotvecs, {name}, best of 10"
+        print(row(label, BATCH / t_fb, None, "poses/s"))
     print("  target: >= 200,000 poses/s forward (issue 2)")
 
 
 if __name__ == "__main__":
+    from bench.common import machine
+
+    print(f"machine: {machine()}")
     main()

@@ -1,67 +1,33 @@
-"""Gauss-Newton / Levenberg-Marquardt (`recon=gn`) against L-BFGS (`recon.solver=batched`) on a
-real clip with sparse6, K=50, d=5 (bench_recon's prior): per-frame latency of one sequence
-(median, p95), frames/s with 64 sequences, reconstruction errors, and the final energies of the
-same per-frame problems solved by both (and by an L-BFGS run to convergence).
-
-Both solvers minimise the same energy (ReconConfig's defaults, as bench_recon); GN takes only
-its solver settings from conf/recon/gn.yaml. The machine may be running other jobs: each
-solver reconstructs the clip `REPEAT` times, alternating, and a frame's latency is its fastest.
+"""Gauss-Newton / Levenberg-Marquardt (`recon=gn`, the tables' solver) against L-BFGS
+(`recon=lbfgs`, the default) with the tables' prior on held-out walking clips (bench/heldout.py),
+sparse6, one thread: latency of one sequence (median, p95, max over a single pass of every clip),
+frames/s with all clips batched (cold frame included, and warm only), reconstruction errors,
+and the final energies of the same per-frame problems solved by both (and by an L-BFGS run to
+convergence). Both files set the same energy (sigmas, window, weight); only the solver differs.
 """
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import roma
 import torch
-import yaml
 
-from bench.bench_recon import setup
-from bench.common import row
+from bench.common import machine, row
+from bench.heldout import FRAMES, N_CLIPS, HeldOut, batched, held_out, pct, single_pass, size_args
 from motionprior import gauss_newton
 from motionprior.evaluation.metrics import sequence_errors
-from motionprior.markers import synthesize_markers
 from motionprior.motion import Motion
 from motionprior.optim import batched_lbfgs
-from motionprior.paths import config_dir
-from motionprior.reconstruct import (
-    FrameEnergy,
-    Reconstruction,
-    Reconstructor,
-    sequences_from_markers,
-)
+from motionprior.reconstruct import FrameEnergy, Reconstruction, Reconstructor
 
-REPEAT = 3
-#: what conf/recon/gn.yaml sets for the solver; the energy (sigmas, window, weight) is shared
-SOLVER_FIELDS = (
-    "solver",
-    "max_iter",
-    "first_max_iter",
-    "damping",
-    "tolerance_change",
-    "tolerance_grad",
-)
+SOLVERS = ("gn", "lbfgs")
 
 
-def gn_settings() -> dict:
-    """The solver fields of conf/recon/gn.yaml."""
-    cfg = yaml.safe_load((config_dir() / "recon" / "gn.yaml").read_text())
-    return {k: cfg[k] for k in SOLVER_FIELDS}
-
-
-def with_solver(rec: Reconstructor, **solver) -> Reconstructor:
-    """The same reconstructor (prior, markers, energy) with other solver settings."""
-    cfg = dataclasses.replace(rec.config, **solver)
-    return Reconstructor(rec.featurizer, rec.prior, rec.markerset, rec.fk.skeleton, cfg)
-
-
-def rot_error(rec: Reconstructor, ref: Motion, out: Reconstruction, b: int = 0, start: int = 0):
-    """Mean rotation error (degrees) over the moving joints of sequence b of `out`, whose
-    frames are ref's from `start`."""
+def rot_error(rec: Reconstructor, ref: Motion, out: Reconstruction, b: int = 0) -> float:
+    """Mean rotation error (degrees) over the moving joints of sequence b of `out` (ref's)."""
     n = int(out.lengths[b])
     e = sequence_errors(
-        ref.slice(start, start + n),
+        ref.slice(0, n),
         out.local_rotations[b, :n].numpy(),
         out.root_positions[b, :n].numpy(),
     )
@@ -110,76 +76,88 @@ def same_problems(lbfgs: Reconstructor, gn: Reconstructor, pos, rot, out: Recons
     return torch.stack(out).numpy()
 
 
-def main() -> None:
+def mean_error(h: HeldOut, rec: Reconstructor, outs: list[Reconstruction]) -> float:
+    """Mean over clips of rot_error; outs: one Reconstruction per clip, or [one batch of all]."""
+    if len(outs) == 1 and len(h.clips) > 1:
+        return float(np.mean([rot_error(rec, m, outs[0], b) for b, m in enumerate(h.clips)]))
+    return float(np.mean([rot_error(rec, m, o) for m, o in zip(h.clips, outs, strict=True)]))
+
+
+def main(n_clips: int = N_CLIPS, frames: int = FRAMES) -> None:
     torch.set_num_threads(1)  # small per-frame problems: one thread avoids scheduling stalls
-    lbfgs, ref, ms, info = setup()
-    gn = with_solver(lbfgs, **gn_settings())
-    n, name = info.get("train_windows", "?"), ref.name.split("/")[-1]
-    c = gn.config
-    print(f"  prior: fa K=50 d=5 on {n} walking windows; test clip {name} (240 frames); sparse6")
-    print(
-        f"  gn: max_iter {c.max_iter}, first_max_iter {c.first_max_iter}, damping {c.damping}, "
-        f"tolerance_change {c.tolerance_change}, tolerance_grad {c.tolerance_grad}"
-    )
-    clip = ref.slice(0, 240)
-    pos, rot = synthesize_markers(clip, ms)
-    one = sequences_from_markers([clip.skeleton], [pos], [rot])
-    times: dict[str, list[np.ndarray]] = {"lbfgs": [], "gn": []}
-    outs = {}
-    for _ in range(REPEAT):
-        for key, rec in (("lbfgs", lbfgs), ("gn", gn)):
-            outs[key] = rec.reconstruct(one)
-            times[key].append(outs[key].frame_seconds[1:] * 1000)  # frame 0 starts cold
-    lat = {k: np.min(np.stack(v), axis=0) for k, v in times.items()}
-    med = {k: float(np.median(v)) for k, v in lat.items()}
-    p95 = {k: float(np.percentile(v, 95)) for k, v in lat.items()}
-    print(row("latency, 1 sequence, median (ms/frame)", med["gn"], med["lbfgs"], "ms", "L-BFGS"))
-    print(row("latency, 1 sequence, p95 (ms/frame)", p95["gn"], p95["lbfgs"], "ms", "L-BFGS"))
-    speedup = med["lbfgs"] / med["gn"]
-    print(row("speed-up, 1 sequence (median)", speedup, None, "x") + "   target >= 3x, <= 5 ms")
-    err = {k: rot_error(gn, clip, o) for k, o in outs.items()}
+    h = held_out(n_clips, frames)
+    print(f"  {h.describe()}")
+    recs = {k: h.reconstructor(k) for k in SOLVERS}
+    for k, r in recs.items():
+        c = r.config
+        print(
+            f"  recon={k}: solver {c.solver}, max_iter {c.max_iter}, first_max_iter "
+            f"{c.first_max_iter}, tolerance_change {c.tolerance_change}, tolerance_grad "
+            f"{c.tolerance_grad}" + (f", damping {c.damping}" if k == "gn" else "")
+        )
+    one = {k: single_pass(h, r) for k, r in recs.items()}
+    warm = {k: pct(p.warm_ms) for k, p in one.items()}
+    n = f"{one['gn'].warm_ms.size} warm frames, 1 pass"
+    for stat in ("median", "p95", "max"):
+        print(row(f"latency {stat} ({n})", warm["gn"][stat], warm["lbfgs"][stat], "ms", "L-BFGS"))
+    cold = {k: pct(p.cold_ms) for k, p in one.items()}
+    c = f"{one['gn'].cold_ms.size} clips"
+    for stat in ("median", "max"):
+        print(
+            row(
+                f"cold first frame, {stat} of {c}",
+                cold["gn"][stat],
+                cold["lbfgs"][stat],
+                "ms",
+                "L-BFGS",
+            )
+        )
+    fps = {k: p.fps for k, p in one.items()}
+    print(row("1 sequence, fps (cold frames included)", fps["gn"], fps["lbfgs"], "fps", "L-BFGS"))
+    err = {k: mean_error(h, recs[k], one[k].outs) for k in SOLVERS}
     print(row("error, 1 sequence (deg, moving joints)", err["gn"], err["lbfgs"], "deg", "L-BFGS"))
-    it = {k: float(o.iterations[0, 1:].float().mean()) for k, o in outs.items()}
-    print(row("iterations per frame (after frame 0)", it["gn"], it["lbfgs"], "it", "L-BFGS"))
-    print(
-        f"  frame 0 (cold): GN {outs['gn'].frame_seconds[0] * 1e3:.0f} ms, "
-        f"{int(outs['gn'].iterations[0, 0])} it; L-BFGS {outs['lbfgs'].frame_seconds[0] * 1e3:.0f}"
-        f" ms, {int(outs['lbfgs'].iterations[0, 0])} it"
+    it = {
+        k: float(torch.cat([o.iterations[0, 1:] for o in p.outs]).float().mean())
+        for k, p in one.items()
+    }
+    print(row("iterations per warm frame", it["gn"], it["lbfgs"], "it", "L-BFGS"))
+    de = torch.cat(
+        [
+            (g.energy[0, 1:] - b.energy[0, 1:])
+            for g, b in zip(one["gn"].outs, one["lbfgs"].outs, strict=True)
+        ]
     )
-    de = float((outs["gn"].energy[0, 1:] - outs["lbfgs"].energy[0, 1:]).mean())
-    print(f"  {'energy GN - L-BFGS per frame, own histories':<44s} {de:>+14.4f} nats")
-    e = same_problems(lbfgs, gn, pos, rot, outs["lbfgs"])
+    print(f"  {'energy GN - L-BFGS per frame, own histories':<50s} {de.mean():>+12.4f} nats")
+
+    pos, rot = h.markers[0]
+    e = same_problems(recs["lbfgs"], recs["gn"], pos, rot, one["lbfgs"].outs[0])
+    name = h.clips[0].name.split("/")[-1]
     d = e[2] - e[0]
     print(
-        f"  {'energy GN - L-BFGS, same problems':<44s} {d.mean():>+14.4f} nats"
-        f"   GN lower on {100 * (d < 0).mean():.0f}% of {d.size}"
+        f"  {'energy GN - L-BFGS, same problems':<50s} {d.mean():>+12.4f} nats"
+        f"   GN lower on {100 * (d < 0).mean():.0f}% of {d.size} ({name})"
     )
     d = e[1] - e[2]
     print(
-        f"  {'energy L-BFGS (300 it) - GN, same problems':<44s} {d.mean():>+14.4f} nats"
+        f"  {'energy L-BFGS (300 it) - GN, same problems':<50s} {d.mean():>+12.4f} nats"
         f"   min {d.min():+.4f}"
     )
     d = e[3] - e[2]
     print(
-        f"  {'energy GN mode=dominant - mixture, same':<44s} {d.mean():>+14.4f} nats"
+        f"  {'energy GN mode=dominant - mixture, same':<50s} {d.mean():>+12.4f} nats"
         f"   max |diff| {np.abs(d).max():.1e}"
     )
 
-    B, T = 64, 120
-    starts = np.linspace(0, clip.num_frames - T, B).astype(int)
-    batch = sequences_from_markers(
-        [clip.skeleton] * B, [pos[s : s + T] for s in starts], [rot[s : s + T] for s in starts]
-    )
-    fps, errs = {}, {}
-    for key, rec in (("lbfgs", lbfgs), ("gn", gn)):
-        out = rec.reconstruct(batch)
-        fps[key] = B * (T - 1) / out.frame_seconds[1:].sum()
-        errs[key] = np.mean([rot_error(gn, clip, out, b, int(s)) for b, s in enumerate(starts)])
-    label = f"throughput, {B} sequences batched (frames/s)"
-    print(row(label, fps["gn"], fps["lbfgs"], "fps", "L-BFGS"))
-    label = f"error, {B} sequences (deg, moving joints)"
-    print(row(label, float(errs["gn"]), float(errs["lbfgs"]), "deg", "L-BFGS"))
+    B = len(h.clips)
+    many = {k: batched(h, r) for k, r in recs.items()}
+    label = f"{B} clips batched, fps (cold frame included)"
+    print(row(label, many["gn"].fps, many["lbfgs"].fps, "fps", "L-BFGS"))
+    label = f"{B} clips batched, fps (warm frames only)"
+    print(row(label, many["gn"].warm_fps, many["lbfgs"].warm_fps, "fps", "L-BFGS"))
+    errs = {k: mean_error(h, recs[k], [m.out]) for k, m in many.items()}
+    print(row(f"error, {B} clips batched (deg)", errs["gn"], errs["lbfgs"], "deg", "L-BFGS"))
 
 
 if __name__ == "__main__":
-    main()
+    print(f"machine: {machine()}")
+    main(**size_args(__doc__))

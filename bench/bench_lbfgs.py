@@ -47,7 +47,10 @@ def main() -> None:
     ours = batched_lbfgs(prob, prob.x0)
     each = lbfgs_each(prob, prob.x0, row_objective=prob.row)
     summed = lbfgs_summed(prob, prob.x0)
-    print(f"  B={B} problems, n={N} unknowns, float64, max_iter=20, strong Wolfe")
+    print(
+        f"  B={B} synthetic problems (random convex quadratic + log-cosh), n={N} unknowns, "
+        "float64, max_iter=20, strong Wolfe; wall times: median of 5 runs (lbfgs_each: of 3)"
+    )
     print(
         row("objective calls, batched vs each", ours.batch_evals, each.batch_evals, "calls", "each")
     )
@@ -87,4 +90,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    from bench.common import machine
+
+    print(f"machine: {machine()}")
     main()

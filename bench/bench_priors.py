@@ -1,13 +1,18 @@
-"""Prior fitting speed and memory: seconds per EM iteration of fa / ppca / isotropic / full beside
-scikit-learn GaussianMixture (diag, full) on ~100k real pose windows, K=50, d=5; log_prob
-throughput beside sklearn score_samples; peak RSS of an fa fit on 1.1M windows (subprocess).
+"""Prior fitting speed and memory: milliseconds per EM iteration of fa / ppca / isotropic / full
+beside scikit-learn GaussianMixture (diag, full) on real pose windows, K=50, d=5 (the tables'
+fa.yaml sizes and reg_covar); log_prob throughput beside sklearn score_samples; peak RSS of an fa
+fit on 1.1M synthetic windows (subprocess).
 
-Per-iteration times (one M-step + one E-step each, tol=0): ours from the gaps between
-on_iteration callbacks, sklearn from its own verbose=2 per-iteration timings (iteration 1, which
-includes its initialisation, is skipped); medians over the iterations, and for fa / ppca / sklearn
-diag the best of two interleaved rounds, since other jobs may share the cores. Both start from the
-same means (sklearn: init_params="random_from_data" + means_init, so no k-means inside). The
-brief's cruder figure, sklearn fit time / n_iter_ (its initialisation included), is printed too.
+Data: the windows the tables' priors are fitted on (motionprior.evaluation.prior_cache
+.training_windows: canonical motions at conf/data/walking.yaml's fps, window m of
+conf/recon/gn.yaml, every train_stride-th window), of every catalog clip (every category: the
+`whole` database), no cap. That is fewer than 100k windows; the figures say how many, and none
+is tiled or jittered.
+
+Per-iteration times (one M-step + one E-step each, tol=0), one fit each: ours from the gaps
+between on_iteration callbacks, sklearn from its own verbose=2 per-iteration timings (iteration
+1, which includes its initialisation, is skipped); medians over the iterations. Both start from
+the same means (sklearn: init_params="random_from_data" + means_init, so no k-means inside).
 """
 
 from __future__ import annotations
@@ -28,33 +33,31 @@ import numpy as np
 import torch
 
 from bench.common import machine, row, timeit
+from bench.heldout import CACHE, conf
+from motionprior.catalog import Catalog
+from motionprior.dataset import load_canonical
+from motionprior.evaluation.prior_cache import training_windows
+from motionprior.features import PoseFeaturizer
 from motionprior.paths import default_data_root
 from motionprior.priors import ConvergenceWarning, build_prior
 
 REPO = Path(__file__).resolve().parents[1]
-K, D_LATENT, N_BENCH = 50, 5, 100_000
+FA = conf("prior", "fa")
+K, D_LATENT, REG = FA["n_components"], FA["latent_dim"], FA["reg_covar"]
 
 
-def bench_windows(n: int = N_BENCH, seed: int = 0) -> tuple[torch.Tensor, str]:
-    """(n, D) float64 real windows [x_t, x_{t-1}] of every cmu-asf clip in catalog.csv, tiled
-    with 1 %-of-std Gaussian jitter on the copies when the clips have fewer than n windows."""
-    sys.path.insert(0, str(REPO / "tests"))
-    from prior_windows import catalog_clips, real_windows
-
-    data = default_data_root()
-    clips = catalog_clips(data, "cmu-asf")
-    X = real_windows(data, clips)
-    reps = -(-n // X.shape[0])
-    gen = torch.Generator().manual_seed(seed)
-    sd = X.std(0)
-    tiles = [X] + [
-        X + 0.01 * sd * torch.randn(X.shape, generator=gen, dtype=X.dtype) for _ in range(reps - 1)
-    ]
-    out = torch.cat(tiles)[torch.randperm(reps * X.shape[0], generator=gen)[:n]].contiguous()
-    what = f"{X.shape[0]} real windows from {len(clips)} cmu-asf clips, D={X.shape[1]}" + (
-        f", tiled x{reps} with 1%-std jitter to N={n}" if reps > 1 else ""
+def bench_windows() -> tuple[torch.Tensor, str]:
+    """(N, D) float64 real windows of every catalog clip, made as the tables make them."""
+    data = conf("data", "walking")
+    fps, stride, m = data["fps"], data["train_stride"], conf("recon", "gn")["window"]
+    cat = Catalog.read(default_data_root())
+    motions = load_canonical(cat, cat.clips, fps, CACHE / "motions", progress=False)
+    X = training_windows(motions, PoseFeaturizer.fit(motions), window=m, stride=stride)
+    what = (
+        f"{X.shape[0]:,} real windows (D={X.shape[1]}) of all {len(cat.clips)} catalog clips at "
+        f"{fps} Hz, m={m}, every {stride}th (no more at these settings; none tiled or jittered)"
     )
-    return out, what
+    return X.contiguous(), what
 
 
 def ours_seconds_per_iter(
@@ -63,6 +66,7 @@ def ours_seconds_per_iter(
     """Median seconds per EM iteration (gaps between on_iteration calls) of our `name` prior,
     and the fitted prior."""
     stamps: list[float] = []
+    kw = {"reg_covar": REG, **kw}
     prior = build_prior(name, n_components=K, latent_dim=D_LATENT, tol=0.0, max_iter=n_iter, **kw)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
@@ -83,6 +87,7 @@ def sklearn_seconds_per_iter(
         covariance_type=kind,
         max_iter=n_iter,
         tol=0.0,
+        reg_covar=REG,  # the same size of floor as ours (sklearn adds it, we clamp at it)
         means_init=means,
         init_params="random_from_data",
         random_state=0,
@@ -118,7 +123,7 @@ def single_thread_ratios(X: torch.Tensor, Xn: np.ndarray, means: np.ndarray) -> 
             ppca = ours_seconds_per_iter("ppca", X)[0]
     finally:
         torch.set_num_threads(threads)
-    print("  1 thread each (insensitive to other jobs on the cores):")
+    print("  1 thread each (torch and sklearn's BLAS), median of the iterations of one fit:")
     print(row("fa vs sklearn diag, 1 thread", 1e3 * fa, 1e3 * sk, "ms/it", "sk diag"))
     print(row("ppca vs sklearn diag, 1 thread", 1e3 * ppca, 1e3 * sk, "ms/it", "sk diag"))
 
@@ -163,31 +168,31 @@ def peak_rss_fit(n: int = 1_100_000, d: int = 150, k: int = K, q: int = D_LATENT
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def main() -> None:
-    load0 = os.getloadavg()[0]
+def main(n_windows: int | None = None, memory: bool = True) -> None:
     X, what = bench_windows()
+    if n_windows is not None and n_windows < X.shape[0]:  # a reduced check of this module
+        X = X[torch.randperm(X.shape[0], generator=torch.Generator().manual_seed(0))[:n_windows]]
+        what = f"{n_windows:,} random of the {what}"
     Xn = X.numpy()
-    print(f"  data: {what}; float64; K={K}, d={D_LATENT}")
+    n = X.shape[0]
+    print(f"  data: {what}; float64; K={K}, d={D_LATENT}, reg_covar={REG:g}")
     means = build_prior("diag", n_components=K, max_iter=0).fit(X).means.numpy()  # shared start
 
-    t: dict[str, list[float]] = {"sk_diag": [], "sk_diag_naive": [], "fa": [], "ppca": []}
+    threads = torch.get_num_threads()
+    sec, naive, sk_diag_model = {}, {}, None
+    sec["sk_diag"], naive["sk_diag"], sk_diag_model = sklearn_seconds_per_iter("diag", Xn, means, 6)
     priors = {}
-    for _ in range(2):  # interleaved rounds, best of each
-        sec, naive, sk_diag_model = sklearn_seconds_per_iter("diag", Xn, means, 6)
-        t["sk_diag"].append(sec)
-        t["sk_diag_naive"].append(naive)
-        for name in ("fa", "ppca"):
-            sec, priors[name] = ours_seconds_per_iter(name, X)
-            t[name].append(sec)
-    best = {k: min(v) for k, v in t.items()}
-    best["isotropic"] = ours_seconds_per_iter("isotropic", X)[0]
-    best["full"] = ours_seconds_per_iter("full", X, n_iter=2)[0]
-    best["sk_full"], best["sk_full_naive"], sk_full_model = sklearn_seconds_per_iter(
-        "full", Xn, means, 2
-    )
+    for name in ("fa", "ppca"):
+        sec[name], priors[name] = ours_seconds_per_iter(name, X)
+    sec["isotropic"] = ours_seconds_per_iter("isotropic", X)[0]
+    sec["full"] = ours_seconds_per_iter("full", X, n_iter=2)[0]
+    sec["sk_full"], naive["sk_full"], sk_full_model = sklearn_seconds_per_iter("full", Xn, means, 2)
 
-    print("  milliseconds per EM iteration (lower is better)")
-    ms = {k: 1e3 * v for k, v in best.items()}
+    print(
+        f"  milliseconds per EM iteration at N={n:,}, {threads} threads, median of the "
+        "iterations of one fit (lower is better)"
+    )
+    ms = {k: 1e3 * v for k, v in sec.items()}
     for name in ("fa", "ppca"):
         print(row(f"{name} vs sklearn diag", ms[name], ms["sk_diag"], "ms/it", "sk diag"))
         print(row(f"{name} vs sklearn full", ms[name], ms["sk_full"], "ms/it", "sk full"))
@@ -195,44 +200,64 @@ def main() -> None:
     print(row("full vs sklearn full", ms["full"], ms["sk_full"], "ms/it", "sk full"))
     print(
         f"  sklearn fit time / n_iter_ (its initialisation included): diag "
-        f"{ms['sk_diag_naive']:.0f} ms/it, full {ms['sk_full_naive']:.0f} ms/it"
+        f"{1e3 * naive['sk_diag']:.0f} ms/it, full {1e3 * naive['sk_full']:.0f} ms/it"
     )
     for name in ("fa", "ppca"):
-        r_diag, r_full = best[name] / best["sk_diag"], best["sk_full"] / best[name]
+        r_diag, r_full = sec[name] / sec["sk_diag"], sec["sk_full"] / sec[name]
         ok = r_diag <= 1.5 and r_full >= 5.0
         print(
-            f"  {name}: {r_diag:.2f}x sklearn diag (need <= 1.5), {r_full:.1f}x faster than "
-            f"sklearn full (need >= 5): {'OK' if ok else 'NOT MET'}"
+            f"  {name}: {r_diag:.2f}x sklearn diag (target <= 1.5), {r_full:.1f}x faster than "
+            f"sklearn full (target >= 5): {'met' if ok else 'NOT MET'} on this run"
         )
 
     single_thread_ratios(X, Xn, means)
 
-    print("  log_prob throughput (points/s, best of 3, higher is better)")
-    sk_diag_pps = len(Xn) / best_time(lambda: sk_diag_model.score_samples(Xn))
+    print(
+        f"  log_prob throughput, {threads} threads (points/s, higher is better): best of 3 runs "
+        f"(sklearn full: of 2, on the first {min(n, 20_000):,} windows: its rate does not "
+        "depend on N)"
+    )
+    sk_diag_pps = n / best_time(lambda: sk_diag_model.score_samples(Xn))
     X20 = Xn[:20_000]  # sklearn full: ~10 s per 100k points; the rate does not depend on N
     sk_full_pps = len(X20) / best_time(lambda: sk_full_model.score_samples(X20), repeat=2)
     X32 = X.float()
     for name in ("fa", "ppca"):
         prior = priors[name]
         with torch.no_grad():
-            pps = len(X) / best_time(lambda p=prior: p.log_prob(X))
-            pps32 = len(X) / best_time(lambda p=prior: p.log_prob(X32))
+            pps = n / best_time(lambda p=prior: p.log_prob(X))
+            pps32 = n / best_time(lambda p=prior: p.log_prob(X32))
         print(row(f"{name} log_prob float64 vs sk diag", pps, sk_diag_pps, "pt/s", "sk diag"))
-        print(row(f"{name} log_prob float64 vs sk full", pps, sk_full_pps, "pt/s", "sk full"))
+        print(
+            row(
+                f"{name} log_prob float64 vs sk full (best of 2)",
+                pps,
+                sk_full_pps,
+                "pt/s",
+                "sk full",
+            )
+        )
         print(row(f"{name} log_prob float32 vs sk diag", pps32, sk_diag_pps, "pt/s", "sk diag"))
+    print(
+        "  (sklearn full scored on the first 20,000 of the windows: its rate does not depend on N)"
+    )
 
+    if not memory:
+        return
     mem = peak_rss_fit()
     print(
-        f"  memory: fa fit (2 EM iterations) on 1,100,000 x 150 float32 synthetic windows "
-        f"({mem['data_mb']:.0f} MB of data): peak RSS {mem['peak_mb']:.0f} MB "
-        f"(after building the data {mem['rss_after_data_mb']:.0f} MB), {mem['fit_s']:.1f} s; "
-        f"limit 4096 MB: {'OK' if mem['peak_mb'] <= 4096 else 'NOT MET'}"
-    )
-    print(
-        f"  1-min load average before the bench: {load0:.2f} (other jobs on the cores skew timings)"
+        f"  memory: fa fit (2 EM iterations) on 1,100,000 x 150 float32 SYNTHETIC windows "
+        f"(a planted FA mixture, {mem['data_mb']:.0f} MB of data): peak RSS "
+        f"{mem['peak_mb']:.0f} MB (after building the data {mem['rss_after_data_mb']:.0f} MB), "
+        f"{mem['fit_s']:.1f} s; limit 4096 MB: {'met' if mem['peak_mb'] <= 4096 else 'NOT MET'}"
     )
 
 
 if __name__ == "__main__":
+    import argparse
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--windows", type=int, default=None, help="use this many of the windows")
+    p.add_argument("--no-memory", action="store_true", help="skip the 1.1M-window RSS fit")
+    a = p.parse_args()
     print(f"machine: {machine()}")
-    main()
+    main(a.windows, not a.no_memory)

@@ -22,16 +22,25 @@ def machine() -> str:
                     break
     except OSError:
         pass
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     try:
         commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=False,
+            cwd=repo,
         ).stdout.strip()
+        dirty = subprocess.run(["git", "diff", "--quiet", "HEAD"], check=False, cwd=repo)
+        if commit and dirty.returncode:
+            commit += " + uncommitted changes"
     except OSError:
         commit = "?"
+    load = os.getloadavg()[0]
     return (
         f"{cpu}, {os.cpu_count()} cores, torch {torch.__version__} "
-        f"({torch.get_num_threads()} threads), commit {commit or '?'}, "
-        f"{time.strftime('%Y-%m-%d')}"
+        f"({torch.get_num_threads()} threads by default), commit {commit or '?'}, "
+        f"{time.strftime('%Y-%m-%d %H:%M')}, 1-min load {load:.2f} (other jobs skew timings)"
     )
 
 
@@ -50,8 +59,8 @@ def timeit(fn: Callable[[], object], repeat: int = 5, warmup: int = 1) -> float:
 def row(label: str, ours: float, peer: float | None, unit: str, peer_name: str = "peer") -> str:
     """One line: our figure, the peer's, and their ratio (ours / peer)."""
     if peer is None:
-        return f"  {label:<44s} {ours:>14,.1f} {unit}"
+        return f"  {label:<50s} {ours:>12,.1f} {unit}"
     return (
-        f"  {label:<44s} {ours:>14,.1f} {unit}   {peer_name}: {peer:>12,.1f} {unit}"
+        f"  {label:<50s} {ours:>12,.1f} {unit}   {peer_name}: {peer:>10,.1f} {unit}"
         f"   ratio {ours / peer:6.2f}x"
     )
