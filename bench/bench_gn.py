@@ -93,7 +93,7 @@ def main(n_clips: int = N_CLIPS, frames: int = FRAMES) -> None:
         print(
             f"  recon={k}: solver {c.solver}, max_iter {c.max_iter}, first_max_iter "
             f"{c.first_max_iter}, tolerance_change {c.tolerance_change}, tolerance_grad "
-            f"{c.tolerance_grad}" + (f", damping {c.damping}" if k == "gn" else "")
+            f"{c.tolerance_grad}" + (f", damping {c.damping}" if k == "gn" else "") + "; 1 thread"
         )
     one = {k: single_pass(h, r) for k, r in recs.items()}
     warm = {k: pct(p.warm_ms) for k, p in one.items()}
