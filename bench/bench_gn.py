@@ -24,7 +24,7 @@ SOLVERS = ("gn", "lbfgs")
 
 
 def rot_error(rec: Reconstructor, ref: Motion, out: Reconstruction, b: int = 0) -> float:
-    """Mean rotation error (degrees) over the moving joints of sequence b of `out` (ref's)."""
+    """Mean rotation error (degrees) over the 21 joints (the layout's) of sequence b of `out` (ref's)."""
     n = int(out.lengths[b])
     e = sequence_errors(
         ref.slice(0, n),
@@ -115,7 +115,7 @@ def main(n_clips: int = N_CLIPS, frames: int = FRAMES) -> None:
     fps = {k: p.fps for k, p in one.items()}
     print(row("1 sequence, fps (cold frames included)", fps["gn"], fps["lbfgs"], "fps", "L-BFGS"))
     err = {k: mean_error(h, recs[k], one[k].outs) for k in SOLVERS}
-    print(row("error, 1 sequence (deg, moving joints)", err["gn"], err["lbfgs"], "deg", "L-BFGS"))
+    print(row("error, 1 sequence (deg, 21 joints)", err["gn"], err["lbfgs"], "deg", "L-BFGS"))
     it = {
         k: float(torch.cat([o.iterations[0, 1:] for o in p.outs]).float().mean())
         for k, p in one.items()

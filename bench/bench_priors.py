@@ -52,7 +52,8 @@ def bench_windows() -> tuple[torch.Tensor, str]:
     fps, stride, m = data["fps"], data["train_stride"], conf("recon", "gn")["window"]
     cat = Catalog.read(default_data_root())
     motions = load_canonical(cat, cat.clips, fps, CACHE / "motions", progress=False)
-    X = training_windows(motions, PoseFeaturizer.fit(motions), window=m, stride=stride)
+    layout = PoseFeaturizer.full(motions[0].skeleton.num_joints)  # the tables' layout
+    X = training_windows(motions, layout, window=m, stride=stride)
     what = (
         f"{X.shape[0]:,} real windows (D={X.shape[1]}) of all {len(cat.clips)} catalog clips at "
         f"{fps} Hz, m={m}, every {stride}th (no more at these settings; none tiled or jittered)"

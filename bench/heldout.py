@@ -23,6 +23,7 @@ import numpy as np
 import torch
 import yaml
 
+from motionprior import canonical
 from motionprior.catalog import Catalog, Clip
 from motionprior.dataset import load_canonical
 from motionprior.evaluation.prior_cache import fit_or_load
@@ -136,7 +137,11 @@ def held_out(n_clips: int = N_CLIPS, frames: int = FRAMES) -> HeldOut:
     train_or_twin = [c for c in walking if c.key not in timed]
     train = [c for c in train_or_twin if c.take_id not in held]
     assert not {c.take_id for c in train} & held  # no take is both trained on and timed
-    prior, feat, fit = fit_or_load(prior_cfg, train, load, data_cfg, CACHE / "priors")
+    # the tables' layout: every canonical joint (fitted on no clip)
+    layout = PoseFeaturizer.full(len(canonical.JOINTS))
+    prior, feat, fit = fit_or_load(
+        prior_cfg, train, load, data_cfg, CACHE / "priors", featurizer=layout
+    )
     ms = load_markerset("sparse6")
     clips = [motions[c.key].slice(0, frames) for c in test]
     info = {

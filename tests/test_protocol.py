@@ -220,3 +220,18 @@ def test_a_cell_the_protocol_cannot_fill_prints_n_a():
     md = tables(jobs, "3-only")["table3"][0]
     assert "| Factor Analysis | Self db | — | — | — | n/a |" in md
     assert "|  | Whole db | — | — | — | 9.50 |" in md
+
+
+def test_reconstructing_a_catalog_clip_holds_out_its_whole_take(catalog, tmp_path):
+    """motionprior-reconstruct input=02_01.amc must not train on TMoCo's 02_01.bvh."""
+    from hydra import compose, initialize_config_dir
+
+    from motionprior.cli.reconstruct import training_clips
+    from motionprior.paths import config_dir
+
+    amc = next(c for c in catalog.clips if c.take_id == "cmu:02_01" and c.path.endswith(".amc"))
+    with initialize_config_dir(str(config_dir()), version_base="1.3"):
+        cfg = compose("reconstruct", overrides=["data=walking", f"paths.runs={tmp_path}"])
+    train = training_clips(cfg, catalog, {amc.key})
+    assert len(train) == len(catalog.select(category="walking").clips) - 2
+    assert all(c.take_id != "cmu:02_01" for c in train)
