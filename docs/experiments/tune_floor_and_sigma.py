@@ -11,6 +11,7 @@ and writes them all to OUT (a JSON file), with the validation and training clip 
 
     python docs/experiments/tune_floor_and_sigma.py walking runs/tune-walking.json
     python docs/experiments/tune_floor_and_sigma.py golf runs/tune-golf.json
+    python docs/experiments/tune_floor_and_sigma.py walking runs/tune-w2.json --floors 0.03 0.1
     python docs/experiments/tune_floor_and_sigma.py --summary runs/tune-*.json
 """
 
@@ -50,7 +51,7 @@ def validation_split(cat: Catalog, category: str) -> tuple[list, list]:
     return val, [c for c in rest.clips if c.take_id not in val_takes]
 
 
-def run(category: str, out: str) -> None:
+def run(category: str, out: str, floors: tuple[float, ...] = FLOORS) -> None:
     torch.set_num_threads(1)
     cat = Catalog.read(default_data_root())
     val, train = validation_split(cat, category)
@@ -74,7 +75,7 @@ def run(category: str, out: str) -> None:
     mk = {n: [synthesize_markers(r, ms) for r in refs] for n, ms in markers.items()}
     rows = []
     for name in (*PRIORS, "none"):
-        for floor in FLOORS if name != "none" else (None,):
+        for floor in floors if name != "none" else (None,):
             prior = None
             if name != "none":
                 pc = yaml.safe_load((config_dir() / "prior" / f"{name}.yaml").read_text())
@@ -129,11 +130,11 @@ def summary(paths: list[str]) -> None:
     over the categories, best first; and the setting best for all priors together."""
     rows = [r for p in paths for r in json.load(open(p))["rows"]]
     cats = sorted({r["category"] for r in rows})
+    setting = ("prior", "markerset", "reg_covar", "sigma_p", "sigma_r")
+    unique = {(r["category"], *(r[k] for k in setting)): r["err_deg"] for r in rows}
     mean: dict[tuple, list[float]] = defaultdict(list)
-    for r in rows:
-        mean[(r["prior"], r["markerset"], r["reg_covar"], r["sigma_p"], r["sigma_r"])].append(
-            r["err_deg"]
-        )
+    for key, err in unique.items():  # runs of one category may repeat the no-prior rows
+        mean[key[1:]].append(err)
     table = {k: float(np.mean(v)) for k, v in mean.items() if len(v) == len(cats)}
     print(f"validation takes of {', '.join(cats)}; degrees over 21 joints, mean of categories")
     print("| prior | markerset | reg_covar | sigma_p | sigma_r | err_deg |")
@@ -159,10 +160,11 @@ if __name__ == "__main__":
     ap.add_argument("category", nargs="?", choices=["walking", "golf"])
     ap.add_argument("out", nargs="?")
     ap.add_argument("--summary", nargs="+", metavar="JSON")
+    ap.add_argument("--floors", type=float, nargs="+", default=list(FLOORS))
     a = ap.parse_args()
     if a.summary:
         summary(a.summary)
     else:
         if not (a.category and a.out):
             ap.error("give CATEGORY OUT, or --summary FILES")
-        run(a.category, a.out)
+        run(a.category, a.out, tuple(a.floors))
