@@ -5,15 +5,17 @@ defaults:
   - prior: fa
   - data: walking
   - markerset: sparse6
-  - recon: lbfgs
+  - recon: gn          # Gauss-Newton (recon=lbfgs: the L-BFGS solver)
   - eval: default
   - paths: default
   - _self_
   - optional experiment: null
+  - override hydra/help: eval
+  - override hydra/job_logging: stdout   # messages on stdout, no empty evaluate.log
 
 hydra:
   run:
-    dir: ${paths.runs}/single/${hydra.job.override_dirname}
+    dir: ${paths.runs}/single/${or_default:${hydra.job.override_dirname},defaults}
   sweep:
     dir: ${paths.runs}/sweep
     subdir: ${hydra.job.override_dirname}
@@ -23,4 +25,5 @@ hydra:
       override_dirname:
         kv_sep: "="
         item_sep: ","
-        exclude_keys: [experiment, eval.progress, eval.force, eval.threads, hydra.sweep.dir, paths.runs]
+        # paths (data.root=/abs/path, ...) would nest folders in the run name: left out
+        exclude_keys: [experiment, eval.progress, eval.force, eval.threads, hydra.sweep.dir, hydra.run.dir, paths.runs, paths.cache, data.root, data.catalog, out]

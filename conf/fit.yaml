@@ -4,9 +4,11 @@
 defaults:
   - prior: fa
   - data: walking
-  - recon: lbfgs        # its `window` sets the prior's window length
+  - recon: gn           # its `window` sets the prior's window length
   - paths: default
   - _self_
+  - override hydra/help: fit
+  - override hydra/job_logging: stdout   # messages on stdout, no empty fit.log
 out: ${paths.runs}/priors/${prior.name}-${data.category}-${data.db}
 seed: 0
 hydra:
@@ -14,3 +16,6 @@ hydra:
     dir: ${out}
   job:
     chdir: false
+    config:
+      override_dirname:
+        exclude_keys: [experiment, eval.progress, eval.force, eval.threads, hydra.sweep.dir, hydra.run.dir, paths.runs, paths.cache, data.root, data.catalog, out]

@@ -3,16 +3,18 @@
 #   motionprior-reconstruct input=clip.bvh dropout=0.2 burst_frames=12 noise_cm=0.5 video=true
 #   motionprior-reconstruct markers=take.csv prior_file=runs/priors/fa-walking-self/prior.pt \
 #       skeleton=subject.bvh
-#   motionprior-reconstruct markers=take.npz reference=take.bvh markerset=full18 recon=gn
+#   motionprior-reconstruct markers=take.npz reference=take.bvh markerset=full18 recon=lbfgs
 # Writes into `out`: reconstruction.bvh (canonical body), reconstruction_native.bvh (input= on a
 # known rig), metrics.json (when there is a reference), reconstruction.gif (video=true).
 defaults:
   - prior: fa
   - data: walking       # without prior_file: the prior is fitted (and cached) on these clips
   - markerset: sparse6
-  - recon: lbfgs
+  - recon: gn          # Gauss-Newton, ~4 ms a frame (recon=lbfgs: L-BFGS)
   - paths: default
   - _self_
+  - override hydra/help: reconstruct
+  - override hydra/job_logging: stdout   # messages on stdout, no empty reconstruct.log
 
 # -- the input: exactly one of input= and markers=
 input: null             # a motion file (.bvh, .amc): markers synthesised from it, result scored
@@ -40,7 +42,7 @@ train:                  # without prior_file: data.category's clips (data.db=sel
   exclude: []           # clip keys held out; the input's / reference's own clip always is
 
 # -- output
-threads: null           # torch threads (null: torch's default)
+threads: 1              # torch threads: one take is a small problem, more threads only contend
 video: false            # also reconstruction.gif (reference vs reconstruction, or with markers)
 video_seconds: 10.0     # ... of at most this many seconds
 progress: true
@@ -50,3 +52,6 @@ hydra:
     dir: ${out}
   job:
     chdir: false
+    config:
+      override_dirname:
+        exclude_keys: [experiment, eval.progress, eval.force, eval.threads, hydra.sweep.dir, hydra.run.dir, paths.runs, paths.cache, data.root, data.catalog, out]

@@ -7,7 +7,7 @@ defaults:
   - override /prior: fa
   # The MAP estimate by Gauss-Newton: on the same per-frame problems it ends within 0.1 nats of
   # L-BFGS run to convergence, where default L-BFGS (20 iterations) stops ~90 nats short; 6x
-  # the throughput (bench/bench_gn.py, docs/results.md). recon=lbfgs remains the default.
+  # the throughput (bench/bench_gn.py, docs/results.md). Also the default since; kept explicit.
   - override /recon: gn
 hydra:
   mode: MULTIRUN

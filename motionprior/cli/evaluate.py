@@ -2,18 +2,34 @@
 
 motionprior-eval prior=ppca data=golf data.db=whole markerset=full18
 motionprior-eval -m prior=fa,ppca data=walking,golf data.db=self,whole
-motionprior-eval experiment=table3        # the paper's Table 3 sweep (see conf/experiment)
+motionprior-eval experiment=paper         # the paper's tables (see conf/experiment)
+
+The config is checked before any data is read (motionprior.cli.validate), the folds as soon as
+the catalog is (a category too small for its folds): a bad option ends in one line and a
+non-zero exit, and the failed job leaves no directory. A finished job prints its error and
+where its metrics.json is.
 """
 
 from __future__ import annotations
 
+import logging
 import math
+import warnings
+from pathlib import Path
 
 import hydra
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from motionprior.cli.validate import (
+    ConfigError,
+    check_eval_config,
+    checked,
+    guard,
+    hydra_run_dir,
+)
 from motionprior.paths import config_dir
+
+PROG = "motionprior-eval"
 
 
 def matched_sigma(noise: float, floor: float, unit: str = "cm") -> float:
@@ -25,13 +41,67 @@ def matched_sigma(noise: float, floor: float, unit: str = "cm") -> float:
 
 # conf/experiment/robustness.yaml: ${matched_sigma:${noise},0.002,cm}
 OmegaConf.register_new_resolver("matched_sigma", matched_sigma, replace=True)
+# conf/config.yaml: a job without overrides gets its own folder, not runs/single/ itself (where
+# every other job's folder is)
+OmegaConf.register_new_resolver("or_default", lambda v, d: v or d, replace=True)
+
+
+def check_folds(cfg: DictConfig) -> None:
+    """The job's folds, from the catalog alone (no motion is loaded): ConfigError if the
+    category has no clips or a fold would leave no training clips."""
+    from motionprior.catalog import Catalog
+    from motionprior.evaluation.protocol import make_splits
+
+    try:
+        cat = Catalog.read(cfg.data.root, cfg.data.catalog)
+        make_splits(
+            cat,
+            cfg.data.category,
+            cfg.data.db,
+            cfg.eval.folds,
+            cfg.eval.max_test_clips,
+            cfg.eval.seed,
+        )
+    except (FileNotFoundError, ValueError) as e:
+        raise ConfigError(str(e)) from None
+
+
+class _DropTips(logging.Filter):
+    """Lightning's advertisements ("Tip: ... try installing litlogger") are not our output."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "Tip:" not in record.getMessage()
+
+
+def quiet_lightning() -> None:
+    """One copy of each Lightning message, without its tips or its LeafSpec deprecation."""
+    import lightning  # noqa: F401  (it adds its own console handler on import)
+
+    # Hydra's job logging already prints what propagates to the root logger: drop the second
+    # copy that Lightning's own handler on "lightning" prints
+    logging.getLogger("lightning").handlers.clear()
+    logging.getLogger("lightning.pytorch.utilities.rank_zero").addFilter(_DropTips())
+    warnings.filterwarnings("ignore", message=r".*LeafSpec.*", category=FutureWarning)
 
 
 @hydra.main(config_path=str(config_dir()), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> float:
-    from motionprior.evaluation.job import run_job
+    out = hydra_run_dir()
+    with guard(PROG, out, (ConfigError, ValueError, FileNotFoundError), cfg.paths.runs):
+        checked(check_eval_config, cfg)
+        check_folds(cfg)
+        quiet_lightning()
+        from motionprior.evaluation.job import run_job
 
-    metrics = run_job(cfg, HydraConfig.get().runtime.output_dir)
+        # ValueError / FileNotFoundError from here on are the evaluation code's findings on the
+        # data (a clip that will not load, a fold without training clips): one line too
+        metrics = run_job(cfg, out)
+    done = Path(out) / "metrics.json"
+    print(
+        f"{cfg.prior.name} / {cfg.data.category} / {cfg.data.db} / {cfg.markerset.name}: "
+        f"err_deg {metrics['err_deg']:.3f} (err_cm {metrics.get('err_cm', float('nan')):.2f}) "
+        f"over {metrics.get('clips', '?')} clips; wrote {done}"
+    )
     return float(metrics["err_deg"])
 
 

@@ -2,7 +2,9 @@
 
 Writes `prior.pt` (load with motionprior.priors.load_prior), `featurizer.json` (the pose
 layout the prior's windows use) and TensorBoard events with the log-likelihood per EM
-iteration, into `out` (default runs/priors/<prior>-<category>-<db>).
+iteration, into `out` (default runs/priors/<prior>-<category>-<db>), and prints where.
+The config is checked before any data is read (motionprior.cli.validate): a bad option ends in
+one line and a non-zero exit, and a failed fit leaves no directory behind.
 """
 
 from __future__ import annotations
@@ -14,11 +16,21 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
+from motionprior.cli.validate import ConfigError, check_fit_config, checked, guard, hydra_run_dir
 from motionprior.paths import config_dir
+
+PROG = "motionprior-fit"
 
 
 @hydra.main(config_path=str(config_dir()), config_name="fit", version_base="1.3")
 def main(cfg: DictConfig) -> None:
+    with guard(PROG, hydra_run_dir(), runs_root=cfg.paths.runs):
+        checked(check_fit_config, cfg)
+        fit(cfg)
+
+
+def fit(cfg: DictConfig) -> Path:
+    """Fit and save the prior of `cfg` (conf/fit.yaml, already checked); returns its folder."""
     from torch.utils.tensorboard import SummaryWriter
 
     from motionprior.catalog import Catalog
@@ -28,9 +40,15 @@ def main(cfg: DictConfig) -> None:
     from motionprior.priors import build_prior
 
     out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
-    cat = Catalog.read(cfg.data.root, cfg.data.catalog)
+    try:
+        cat = Catalog.read(cfg.data.root, cfg.data.catalog)
+    except (FileNotFoundError, ValueError) as e:  # a malformed catalog.csv
+        raise ConfigError(str(e)) from None
     clips = cat.clips if cfg.data.db == "whole" else cat.select(category=cfg.data.category).clips
+    if not clips:
+        known = sorted({c.category for c in cat.clips})
+        raise ConfigError(f"data.category={cfg.data.category}: no such category (known: {known})")
+    out.mkdir(parents=True, exist_ok=True)
     motions = load_canonical(cat, clips, cfg.data.fps, Path(cfg.paths.cache) / "motions")
     feat = PoseFeaturizer.fit(motions)
     X = training_windows(
@@ -39,8 +57,6 @@ def main(cfg: DictConfig) -> None:
     options = {
         k: v for k, v in OmegaConf.to_container(cfg.prior, resolve=True).items() if k != "name"
     }
-    if cfg.prior.name == "none":
-        raise SystemExit("motionprior-fit: prior=none has nothing to fit")
     writer = SummaryWriter(str(out / "tb"))
     # k-subspaces records its own objective (mean squared residual) per iteration, the others
     # their mean log-likelihood
@@ -49,9 +65,12 @@ def main(cfg: DictConfig) -> None:
         f"fitting {cfg.prior.name} on {X.shape[0]} windows of {X.shape[1]} values "
         f"from {len(clips)} clips"
     )
-    prior = build_prior(cfg.prior.name, **options).fit(
-        X, verbose=True, on_iteration=lambda it, v: writer.add_scalar(tag, v, it)
-    )
+    try:
+        prior = build_prior(cfg.prior.name, **options)
+    except (TypeError, ValueError) as e:  # an option the family does not take
+        raise ConfigError(f"prior: {e}") from None
+    # verbose: a progress bar over the EM iterations
+    prior.fit(X, verbose=True, on_iteration=lambda it, v: writer.add_scalar(tag, v, it))
     writer.add_scalar("fit/train_loglik", float(prior.train_loglik_), len(prior.history))
     writer.close()
     tmp = out / f".prior.pt.tmp{os.getpid()}"
@@ -68,7 +87,13 @@ def main(cfg: DictConfig) -> None:
         "train_loglik": float(prior.train_loglik_),
     }
     (out / "featurizer.json").write_text(json.dumps(meta, indent=1))
-    print(f"saved {out / 'prior.pt'} (training mean log-likelihood {prior.train_loglik_:.3f})")
+    stop = "converged" if prior.converged_ else "stopped at prior.max_iter"
+    print(
+        f"{prior.n_iter_} EM iterations ({stop}); training mean log-likelihood "
+        f"{prior.train_loglik_:.3f}"
+    )
+    print(f"wrote {out / 'prior.pt'} (with featurizer.json; TensorBoard events in {out / 'tb'})")
+    return out
 
 
 if __name__ == "__main__":

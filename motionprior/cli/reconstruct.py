@@ -18,8 +18,9 @@ writes), or fitted on a catalog selection (`prior=... data=...`, `train.*`) and 
 
 Output, in `out`: `reconstruction.bvh` (canonical body), `reconstruction_native.bvh` (the input
 motion's own rig), `metrics.json` (with a reference) and `reconstruction.gif` (`video=true`).
-Bad inputs end with one line on stderr and a non-zero exit status. `run(cfg)` does the work
-without Hydra's entry point (for tests and notebooks).
+Bad inputs end with one line on stderr and a non-zero exit status, the options checked before
+anything is read (motionprior.cli.validate), and a failed run leaves no directory behind.
+`run(cfg)` does the work without Hydra's entry point (for tests and notebooks).
 """
 
 from __future__ import annotations
@@ -34,6 +35,13 @@ import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from motionprior.cli.validate import (
+    ConfigError,
+    check_reconstruct_config,
+    checked,
+    guard,
+    hydra_run_dir,
+)
 from motionprior.paths import config_dir
 
 if TYPE_CHECKING:
@@ -85,7 +93,7 @@ _TEMPLATE_ENDS = {
 _Z_UP_TO_Y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
 
-class InputError(Exception):
+class InputError(ConfigError):
     """A bad input (file, recording, option): reported in one line, no traceback."""
 
 
@@ -414,12 +422,12 @@ def prepare_input(
 # -- the prior -----------------------------------------------------------------------------
 
 
-def saved_prior_meta(path: Path) -> dict:
+def saved_prior_meta(path: Path, what: str = "prior_file") -> dict:
     """featurizer.json beside a saved prior: featurizer state, window, data (fps), clips."""
     meta_path = path.parent / "featurizer.json"
     if not meta_path.is_file():
         raise InputError(
-            f"prior_file {path}: no featurizer.json beside it (motionprior-fit writes both)"
+            f"{what} {path}: no featurizer.json beside it (motionprior-fit writes both)"
         )
     try:
         meta = json.loads(meta_path.read_text())
@@ -430,18 +438,19 @@ def saved_prior_meta(path: Path) -> dict:
 
 
 def load_saved_prior(
-    path: str | os.PathLike, meta: dict | None = None
+    path: str | os.PathLike, meta: dict | None = None, what: str = "prior_file"
 ) -> tuple[MixturePrior, PoseFeaturizer, int, float | None]:
-    """(prior, featurizer, window, fps) of a saved prior (prior.pt + featurizer.json)."""
+    """(prior, featurizer, window, fps) of a saved prior (prior.pt + featurizer.json); errors
+    name the option `what` the path came from."""
     from motionprior.features import PoseFeaturizer
     from motionprior.priors import load_prior
 
-    path = _existing(str(path), "prior_file")
-    meta = meta or saved_prior_meta(path)
+    path = _existing(str(path), what)
+    meta = meta or saved_prior_meta(path, what)
     try:
         prior = load_prior(path)
     except Exception as e:  # torch.load raises many kinds on a file that is not a prior
-        raise InputError(f"prior_file {path}: cannot load ({e})") from None
+        raise InputError(f"{what} {path}: cannot load ({e})") from None
     feat = PoseFeaturizer.from_state_dict(meta["featurizer"])
     window = int(meta.get("window", 1))
     fps = (meta.get("data") or {}).get("fps")
@@ -515,10 +524,9 @@ def run(cfg: DictConfig) -> dict:
 
     Raises InputError for bad inputs (main() prints it in one line and exits non-zero).
     """
-    # fail fast, before the heavy imports: files that are not there, a malformed recording
-    for key in ("input", "markers", "reference", "skeleton", "prior_file", "asf"):
-        if cfg[key]:
-            _existing(cfg[key], key)
+    # fail fast, before the heavy imports: bad values, files that are not there, a malformed
+    # recording
+    checked(check_reconstruct_config, cfg)
     recording = load_recording(cfg.markers) if cfg.markers and not cfg.input else None
     import torch
 
@@ -705,10 +713,8 @@ def _video(
 
 @hydra.main(config_path=str(config_dir()), config_name="reconstruct", version_base="1.3")
 def main(cfg: DictConfig) -> None:
-    try:
+    with guard(PROG, hydra_run_dir(), runs_root=cfg.paths.runs):
         run(cfg)
-    except InputError as e:
-        raise SystemExit(f"{PROG}: error: {e}") from None
 
 
 if __name__ == "__main__":
