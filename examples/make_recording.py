@@ -1,9 +1,13 @@
 """Write a marker recording (CSV or NPZ) from a catalog clip, as a capture system would give it.
 
-    python examples/make_recording.py --clip <catalog key> --out take.csv
+    python examples/make_recording.py --clip TMoCo__InverseKinematics/bvh/02_01 --out take.csv
+    python examples/make_recording.py --clip ../shared/data/TMoCo__InverseKinematics/bvh/02_01.bvh \
+        --out take.csv
     python examples/make_recording.py --category walking --index 3 --fps 30 --seconds 4 \
         --dropout 0.2 --burst 12 --out take.npz
 
+--clip is a catalog key (the clip's path under the data root without its extension, as in
+catalog.csv's `path` column and `motionprior-data info`) or the path of a file the catalog lists.
 The clip is loaded as the catalog gives it (retargeted to the canonical body, resampled to
 --fps), its --markerset markers synthesised (positions only unless --orientations), and about
 --dropout of the samples removed (NaN) in bursts of --burst frames per marker
@@ -20,11 +24,32 @@ from pathlib import Path
 
 import numpy as np
 
-from motionprior.catalog import Catalog
+from motionprior.catalog import Catalog, Clip
 from motionprior.evaluation.corruption import burst_mask
 from motionprior.markers import load_markerset, synthesize_markers
 from motionprior.paths import default_data_root
 from motionprior.recording import Recording, write_recording
+
+
+def find_clip(catalog: Catalog, key_or_path: str) -> Clip:
+    """The catalog clip with this key, or stored at this path (absolute, relative to the
+    current folder, or relative to the data root, with its extension)."""
+    clip = next((c for c in catalog.clips if c.key == key_or_path), None)
+    if clip is not None:
+        return clip
+    path = Path(key_or_path).expanduser()
+    rels = {path.as_posix()}
+    try:
+        rels.add(path.resolve().relative_to(Path(catalog.root).resolve()).as_posix())
+    except ValueError:  # not under the data root
+        pass
+    clip = next((c for c in catalog.clips if c.path in rels), None)
+    if clip is None:
+        raise KeyError(
+            f"--clip {key_or_path}: no such clip in the catalog at {catalog.root} (give a "
+            "catalog key, e.g. TMoCo__InverseKinematics/bvh/02_01, or the path of a file it lists)"
+        )
+    return clip
 
 
 def make_recording(
@@ -42,9 +67,7 @@ def make_recording(
 ) -> Recording:
     """The recording of catalog clip `key`: (T, M, 3) positions [and (T, M, 3, 3) rotations],
     NaN in bursts over about `dropout` of the samples (position and orientation together)."""
-    clip = next((c for c in catalog.clips if c.key == key), None)
-    if clip is None:
-        raise KeyError(f"no clip {key!r} in the catalog at {catalog.root}")
+    clip = find_clip(catalog, key)
     motion = catalog.load(clip, fps=fps)
     if seconds:
         motion = motion.slice(0, max(1, int(round(seconds * motion.fps))))
@@ -66,7 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", default=str(default_data_root()), help="data root (catalog.csv)")
     pick = ap.add_mutually_exclusive_group(required=True)
-    pick.add_argument("--clip", help="catalog key of the clip (path without extension)")
+    pick.add_argument(
+        "--clip", help="catalog key of the clip (its path without extension) or its file's path"
+    )
     pick.add_argument("--category", help="take the --index-th clip of this category")
     ap.add_argument("--skeleton", help="with --category: only clips of this rig label")
     ap.add_argument("--index", type=int, default=0)
@@ -84,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cat = Catalog.read(args.data)
         if args.clip:
-            key = args.clip
+            key = find_clip(cat, args.clip).key
         else:
             clips = cat.select(category=args.category, skeleton=args.skeleton).clips
             if not 0 <= args.index < len(clips):

@@ -2,17 +2,23 @@
 
     python examples/replay_stream.py take.csv --prior runs/priors/fa-walking-self/prior.pt
     python examples/replay_stream.py take.npz --prior .../prior.pt --skeleton subject.bvh \
-        --max-iter 8 --threads 1 --out take_stream.bvh
+        --max-iter 8 --out take_stream.bvh
 
-Frame k of the recording "arrives" (k - 1) / fps seconds after the cold first frame is solved
-(the script sleeps until then, as a live capture would deliver it), is solved by
-`StreamingReconstructor.step`, and its pose is ready some latency later. Reported: the solve
-latency (median, p95, max) over the warm frames, and whether the stream kept up: every pose
-ready before the next frame arrived. A late frame is still solved (nothing is dropped); the
-lag shows how far behind the stream fell. `--fast` solves without sleeping (then "kept up"
-compares the p95 latency with the frame interval). The prior is a saved one (motionprior-fit:
-prior.pt with featurizer.json beside it); the markerset is the one whose marker names the
-recording has.
+As a live capture would: the first frame is solved cold before the clock starts (like a
+calibration pose: the subject stands still while the solver finds the body), then frame k
+"arrives" (k - 1) / fps seconds later (the script sleeps until then) and is solved by
+`StreamingReconstructor.step`, warm-started from the last solved frame. Two things keep a live
+stream from stalling behind slow frames: each frame's iteration budget is cut to what fits
+before the next frame arrives (from the measured time per iteration; at least one), and when
+frames have piled up (the solve fell behind) the stream skips to the newest one, dropping the
+ones in between (their pose is the last solved one in --out). `--no-drop` solves every frame
+however late. Reported: the solve latency over the warm frames, and late (a pose ready after
+the next frame arrived) and dropped frames, overall and after the first second (the warm-up).
+`--fast` solves every frame without sleeping ("kept up" then compares the p95 latency with the
+frame interval). The solver is Gauss-Newton (`--recon gn`, conf/recon/gn.yaml) on one thread:
+a frame is a small problem, more threads only contend. The prior is a saved one
+(motionprior-fit: prior.pt with featurizer.json beside it); the markerset is the one whose
+marker names the recording has.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -63,39 +70,99 @@ def recon_config(name: str, window: int) -> ReconConfig:
     return ReconConfig(**{**values, "window": window})
 
 
+@dataclass
+class Replay:
+    """What a replay gives, per frame of the recording (T frames)."""
+
+    local: np.ndarray  # (T, J, 3, 3) local rotations (a dropped frame: the last solved pose)
+    root: np.ndarray  # (T, 3)
+    latency: np.ndarray  # (T,) s, solve time (0 for a dropped frame)
+    lag: np.ndarray  # (T,) s, pose ready - frame arrival (NaN for a dropped frame)
+    iters: np.ndarray  # (T,) solver iterations (0 for a dropped frame)
+    dropped: np.ndarray  # (T,) bool: skipped while the stream was behind
+
+
 def replay(
     stream: StreamingReconstructor,
     positions: np.ndarray,
     rotations: np.ndarray | None,
     fps: float,
     realtime: bool = True,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Feed (T, M, 3) positions [(T, M, 3, 3) rotations] at `fps`; returns local (T, J, 3, 3),
-    root (T, 3), latency (T,) s, lag (T,) s (pose ready - frame arrival), iterations (T,).
+    drop: bool = True,
+) -> Replay:
+    """Feed (T, M, 3) positions [(T, M, 3, 3) rotations] at `fps` (see the module docstring).
 
-    Frame 0 is the cold start (like a calibration pose): the clock starts once it is solved,
-    and frame k >= 1 arrives (k - 1) / fps later.
+    Frame 0 is the cold start, solved before the clock starts; frame k >= 1 arrives
+    (k - 1) / fps after. realtime=False: every frame is solved at once, none dropped.
+    drop: skip to the newest arrived frame when behind, and cut each frame's iteration budget
+    to the time left before the next frame arrives.
     """
     T = positions.shape[0]
-    local, root = [], []
-    latency, lag, iters = np.zeros(T), np.zeros(T), np.zeros(T, dtype=np.int64)
+    interval = 1.0 / fps
+    budget = stream.max_iter
+    local, root = [None] * T, [None] * T
+    latency, lag = np.zeros(T), np.full(T, np.nan)
+    iters, dropped = np.zeros(T, dtype=np.int64), np.zeros(T, dtype=bool)
+    # measured cost of a warm frame per iteration, its fixed part included (so conservative:
+    # an exponential moving average of latency / iterations)
+    per_iter: float | None = None
+
+    def solve(k: int, arrival: float) -> None:
+        nonlocal per_iter
+        if drop and realtime and per_iter is not None:  # what fits before the next frame
+            # 0.8: a margin for the jitter of a shared machine
+            left = arrival + 0.8 * interval - time.perf_counter()
+            stream.max_iter = int(np.clip(left // per_iter, 1, budget))
+        f = stream.step(positions[k], None if rotations is None else rotations[k])
+        lag[k] = time.perf_counter() - arrival
+        latency[k], iters[k] = f.latency_s, f.n_iter
+        local[k], root[k] = f.local_rotations, f.root_position
+        if k > 0 and f.n_iter > 0:  # the cold frame says nothing about warm ones
+            cost = f.latency_s / f.n_iter
+            per_iter = cost if per_iter is None else 0.8 * per_iter + 0.2 * cost
+
+    t0 = time.perf_counter()
+    solve(0, t0)  # the cold frame, off the clock
     start = time.perf_counter()
-    for k in range(T):
-        arrival = start + (k - 1) / fps if k else start
+    k = 1
+    while k < T:
+        arrival = start + (k - 1) * interval
         if realtime:
             wait = arrival - time.perf_counter()
             if wait > 0:
                 time.sleep(wait)
+            elif drop:  # behind: jump to the newest frame that has arrived
+                newest = min(T - 1, int((time.perf_counter() - start) / interval) + 1)
+                if newest > k:
+                    dropped[k:newest] = True
+                    for j in range(k, newest):  # hold the last solved pose
+                        local[j], root[j] = local[k - 1], root[k - 1]
+                    k = newest
+                    arrival = start + (k - 1) * interval
         else:
             arrival = time.perf_counter()
-        f = stream.step(positions[k], None if rotations is None else rotations[k])
-        lag[k] = time.perf_counter() - arrival
-        if k == 0:
-            start = time.perf_counter()
-        latency[k], iters[k] = f.latency_s, f.n_iter
-        local.append(f.local_rotations)
-        root.append(f.root_position)
-    return np.stack(local), np.stack(root), latency, lag, iters
+        solve(k, arrival)
+        k += 1
+    stream.max_iter = budget
+    return Replay(np.stack(local), np.stack(root), latency, lag, iters, dropped)
+
+
+def report(r: Replay, fps: float, warmup_s: float = 1.0) -> dict:
+    """Late and dropped frames overall and after the first `warmup_s` seconds; a frame is late
+    when its pose is ready after the next frame arrived."""
+    interval = 1.0 / fps
+    warm = np.arange(r.lag.size) >= max(1, int(round(warmup_s * fps)))
+    solved = ~r.dropped
+    solved[0] = False  # the cold frame is off the clock
+    late = solved & (np.nan_to_num(r.lag, nan=0.0) > interval)
+    return {
+        "frames": int(r.lag.size - 1),
+        "late": int(late.sum()),
+        "dropped": int(r.dropped.sum()),
+        "late_after_warmup": int((late & warm).sum()),
+        "dropped_after_warmup": int((r.dropped & warm).sum()),
+        "frames_after_warmup": int(warm.sum()),
+    }
 
 
 def _first(rec: Recording, seconds: float) -> tuple[np.ndarray, np.ndarray | None]:
@@ -111,11 +178,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skeleton", help="a motion file of the subject (default: template body)")
     ap.add_argument("--max-iter", type=int, default=None, help="iteration budget per frame")
     ap.add_argument("--first-max-iter", type=int, default=None, help="budget of frame 0")
-    ap.add_argument("--recon", default="lbfgs", help="solver config conf/recon/<name>.yaml")
+    ap.add_argument("--recon", default="gn", help="solver config conf/recon/<name>.yaml")
     ap.add_argument("--no-orientations", action="store_true", help="use positions only")
     ap.add_argument("--seconds", type=float, default=None, help="replay only the first seconds")
     ap.add_argument("--fast", action="store_true", help="do not sleep: solve as fast as possible")
-    ap.add_argument("--threads", type=int, default=None, help="torch threads (1 is often best)")
+    ap.add_argument(
+        "--no-drop", action="store_true", help="solve every frame, however late (no skipping)"
+    )
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     ap.add_argument("--out", help="also write the streamed reconstruction as BVH")
     args = ap.parse_args(argv)
     if args.threads:
@@ -127,9 +197,9 @@ def main(argv: list[str] | None = None) -> int:
             raise InputError(str(e)) from None
         ms = markerset_for(names, args.markerset)
         rec = read_markers(args.recording, ms)
-        prior, feat, window, prior_fps = load_saved_prior(args.prior)
+        prior, feat, window, prior_fps = load_saved_prior(args.prior, what="--prior")
         if args.skeleton:
-            skeleton = load_motion_file(args.skeleton, "skeleton").canonical.skeleton
+            skeleton = load_motion_file(args.skeleton, "--skeleton").canonical.skeleton
         else:
             skeleton, scale = template_skeleton(rec.positions, ms)
             print(f"template body scaled by {scale:.3f} to the markers (--skeleton for the real)")
@@ -148,31 +218,30 @@ def main(argv: list[str] | None = None) -> int:
         f"replaying {rec.num_frames} frames at {rec.fps:g} fps ({rec.num_frames / rec.fps:.1f} s)"
         f" of {len(ms)} {ms.name} markers, {100 * rec.missing().mean():.1f}% missing; {stream}"
     )
-    local, root, latency, lag, iters = replay(
-        stream, rec.positions, rotations, rec.fps, realtime=not args.fast
-    )
-    warm = slice(1, None) if rec.num_frames > 1 else slice(None)
-    s = latency_summary(latency[warm], rec.fps)
-    interval = 1.0 / rec.fps
-    late = int((lag[warm] > interval).sum())
+    r = replay(stream, rec.positions, rotations, rec.fps, not args.fast, not args.no_drop)
+    solved = ~r.dropped
+    solved[0] = False  # the cold frame
+    s = latency_summary(r.latency[solved] if solved.any() else r.latency, rec.fps)
     print(
         f"latency: median {s['median_ms']:.1f} ms, p95 {s['p95_ms']:.1f} ms, "
         f"max {s['max_ms']:.1f} ms (frame interval {s['budget_ms']:.1f} ms; first, cold frame "
-        f"{latency[0] * 1e3:.1f} ms); {iters[warm].mean():.1f} iterations/frame"
+        f"{r.latency[0] * 1e3:.1f} ms, solved before the clock starts); "
+        f"{r.iters[solved].mean() if solved.any() else 0:.1f} iterations/frame"
     )
     if args.fast:
         print(f"kept up: {'yes' if s['keeps_up'] else 'no'} (p95 latency vs the frame interval)")
-    elif late == 0:
-        print("kept up: yes (every pose was ready before the next frame arrived)")
     else:
+        n = report(r, rec.fps)
+        verdict = "yes" if n["late_after_warmup"] == 0 and n["dropped_after_warmup"] == 0 else "no"
         print(
-            f"kept up: no ({late} of {lag[warm].size} frames late; worst lag "
-            f"{lag.max() * 1e3:.1f} ms, at the end {lag[-1] * 1e3:.1f} ms)"
+            f"kept up after the first second: {verdict} ({n['late_after_warmup']} late and "
+            f"{n['dropped_after_warmup']} dropped of {n['frames_after_warmup']} frames); "
+            f"overall {n['late']} late, {n['dropped']} dropped of {n['frames']}"
         )
     if args.out:
         from motionprior.io import save_bvh
 
-        save_bvh(Motion(Path(args.recording).stem, rec.fps, skeleton, root, local), args.out)
+        save_bvh(Motion(Path(args.recording).stem, rec.fps, skeleton, r.root, r.local), args.out)
         print(f"wrote {args.out}")
     return 0
 

@@ -91,7 +91,7 @@ def ok(res: subprocess.CompletedProcess) -> subprocess.CompletedProcess:
 
 def test_recording_with_missing_bursts_reconstructs(data_dir, runs, tmp_path, capsys):
     """make_recording (sparse6 positions only, 20% of samples missing in bursts) -> CSV ->
-    motionprior-reconstruct -> a BVH as long as the recording, no NaN, and an error within 1.5x
+    motionprior-reconstruct -> a BVH as long as the recording, no NaN, and an error within 1.75x
     of the complete recording's (same prior: fitted from the catalog, then saved and reused)."""
     holes, full = tmp_path / "holes.csv", tmp_path / "full.npz"
     script = example("make_recording")  # its main(), in process: one Python start less
@@ -161,7 +161,10 @@ def test_recording_with_missing_bursts_reconstructs(data_dir, runs, tmp_path, ca
             f"{m_holes['err_deg'] / m_full['err_deg']:.2f} deg, "
             f"{m_holes['err_cm'] / m_full['err_cm']:.2f} cm)"
         )
-    assert m_holes["err_deg"] <= 1.5 * m_full["err_deg"]
+    # Gauss-Newton (the default) on this take: complete 10.3 deg, 21% missing 16.0 deg (1.56x);
+    # L-BFGS, which stops short of the MAP, 22.3 and 23.3 deg: the ratio grows because the
+    # complete take got better, so the holes are bounded by the ratio and absolutely
+    assert m_holes["err_deg"] <= 1.75 * m_full["err_deg"] and m_holes["err_deg"] < 20
     assert m_full["err_deg"] < 30 and m_full["err_cm"] < 10
     assert "reconstructing 90 frames" in res.stdout
 
@@ -174,7 +177,7 @@ def test_recording_with_missing_bursts_reconstructs(data_dir, runs, tmp_path, ca
     report = capsys.readouterr().out
     with capsys.disabled():
         print(report)
-    assert "latency: median" in report and "kept up:" in report
+    assert "latency: median" in report and "kept up after the first second:" in report
     assert load_motion(streamed).num_frames == 30
 
 

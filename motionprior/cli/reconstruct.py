@@ -526,7 +526,10 @@ def run(cfg: DictConfig) -> dict:
     """
     # fail fast, before the heavy imports: bad values, files that are not there, a malformed
     # recording
-    checked(check_reconstruct_config, cfg)
+    try:
+        checked(check_reconstruct_config, cfg)
+    except ConfigError as e:  # run() raises InputError for every bad input
+        raise InputError(str(e)) from None
     recording = load_recording(cfg.markers) if cfg.markers and not cfg.input else None
     import torch
 
