@@ -216,10 +216,15 @@ def _parse_columns(path: Path, n: int, cols: list[str]) -> tuple[list[str], bool
         name = group[0].rpartition(".")[0]
         want = [f"{name}.{s}" for s in suffixes]
         if not name or group != want:
-            col = k + 3
+            # name the first column that is not what it should be (columns count from 1)
+            wrong = [i for i, (g, w) in enumerate(zip(group, want, strict=False)) if g != w]
+            if name and wrong:
+                i = wrong[0]
+                what = f"column {k + 3 + i} ({group[i]!r}): expected {want[i]!r}"
+            else:  # no marker name, or too few columns for the marker
+                what = f"column {k + 3} ({group[0]!r}): expected the columns {want}"
             raise ValueError(
-                f"{path}:{n}: column {col} ({group[0]!r}): expected the columns {want} "
-                f"(every marker has {width} columns: {', '.join(suffixes)})"
+                f"{path}:{n}: {what} (every marker has {width} columns: {', '.join(suffixes)})"
             )
         if name in names:
             raise ValueError(f"{path}:{n}: column {k + 3}: marker {name!r} appears twice")

@@ -226,3 +226,12 @@ def test_fuzzed_files_never_crash_elsewhere(data_dir, tmp_path):
                 load_motion(tmp_path / name)
             except MotionFormatError:
                 pass
+
+
+def test_lone_amc_suggests_giving_its_asf(data_dir, tmp_path):
+    amc = tmp_path / "02_01.amc"
+    shutil.copy(data_dir / SMALL_AMC, amc)
+    with pytest.raises(MotionFormatError) as e:
+        load_motion(amc)
+    assert "no ASF skeleton found" in str(e.value) and "asf=" in str(e.value)
+    load_motion(amc, asf=data_dir / SMALL_AMC.replace("02_01.amc", "02.asf"))  # given: loads

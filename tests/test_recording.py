@@ -124,7 +124,16 @@ CSV_CASES = {
     "unknown field": ("# motionprior markers v1 fps=30 units=m up=z\n" + COLS + "\n", 1, "up"),
     "not key=value": ("# motionprior markers v1 fps=30 units=m v2\n" + COLS + "\n", 1, "v2"),
     "first columns": (HEADER + "\ntime,frame,a.px,a.py,a.pz\n0,0,1,2,3\n", 2, "frame,time"),
-    "column order": (HEADER + "\nframe,time,a.px,a.pz,a.py\n0,0,1,2,3\n", 2, "column 3"),
+    "column order": (
+        HEADER + "\nframe,time,a.px,a.pz,a.py\n0,0,1,2,3\n",
+        2,
+        "column 4 ('a.pz'): expected 'a.py'",
+    ),
+    "renamed column": (  # the column named is the wrong one, not the marker's first
+        HEADER + "\nframe,time,a.px,a.pyy,a.pz\n0,0,1,2,3\n",
+        2,
+        "column 4 ('a.pyy'): expected 'a.py'",
+    ),
     "mixed quaternions": (
         HEADER + "\nframe,time,a.px,a.py,a.pz,a.qw,a.qx,a.qy,a.qz,b.px,b.py,b.pz\n",
         2,

@@ -5,6 +5,7 @@ Rendered from a real CMU walk (02_01, retargeted to the canonical body, 30 fps, 
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import replace
 
 import imageio.v3 as iio
@@ -271,6 +272,8 @@ def test_cli_color_by_error_writes_a_gif(tmp_path, bvh_pair, capsys):
             "ref,recon",
             "--fps",
             "15",
+            "--error-max",
+            "10",  # the top of the scale (default 25 cm)
         ]
     )
     text = capsys.readouterr().out
@@ -371,3 +374,25 @@ def test_cli_bad_input_is_one_line_without_traceback(
 def test_cli_usage_errors_exit_2(capsys):
     assert view_main([]) == 2  # argparse: no motion, no --out
     assert "usage: motionprior-view" in capsys.readouterr().err
+
+
+def test_cli_retargets_two_rigs_to_the_canonical_body(tmp_path, data_dir, capsys):
+    """A native CMU BVH against a canonical-body reconstruction.bvh: both are put on the
+    canonical body for the user (no 'share no joint names' error), and the same motion is
+    0 cm off; the colour scale is the one reconstruction.gif uses."""
+    from motionprior.cli.reconstruct import load_motion_file
+    from motionprior.viz.animate import ERROR_MAX_CM
+    from tests.samples import SMALL_BVH
+
+    native = data_dir / SMALL_BVH
+    rec = tmp_path / "reconstruction.bvh"
+    save_bvh(load_motion_file(native).canonical.slice(0, 30), rec)
+    out = tmp_path / "view.gif"
+    argv = [str(native), str(rec), "--out", str(out), "--color-by-error", "--seconds", "0.1"]
+    rc = view_main(argv)
+    text = capsys.readouterr()
+    assert rc == 0, text.err
+    assert "both retargeted to the canonical body" in text.out
+    assert "mean 0.00 cm over 22 joints" in text.out, text.out
+    assert out.stat().st_size > 0
+    assert inspect.signature(render).parameters["error_max"].default == ERROR_MAX_CM == 25.0

@@ -309,5 +309,8 @@ def find_asf(amc_path: str) -> str:
     if len(asfs) == 1:
         return os.path.join(folder, asfs[0])
     raise MotionFormatError(
-        amc_path, f"no ASF skeleton found beside it (looked for {candidates[0]})"
+        amc_path,
+        f"no ASF skeleton found beside it (looked for {candidates[0]}); give the skeleton "
+        "file: asf=<file.asf> (motionprior-reconstruct), --asf (motionprior-view) or "
+        "load_motion(..., asf=...)",
     )

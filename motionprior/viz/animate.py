@@ -38,6 +38,9 @@ from motionprior.viz.skeleton_plot import (
 
 LAYOUTS = ("side", "overlay")
 MAX_DEFAULT_FPS = 30.0
+# top of the position-error colour scale, cm: one default for every animation (reconstruction.gif
+# and motionprior-view), so that a colour means the same error in both
+ERROR_MAX_CM = 25.0
 
 
 @dataclass
@@ -116,7 +119,7 @@ class Scene:
         follow: bool | None = None,
         forward: np.ndarray | None = None,
         error_label: str = "position error (cm)",
-        error_max: float | None = None,
+        error_max: float | None = ERROR_MAX_CM,
         title: str | None = None,
     ):
         if layout not in LAYOUTS:
@@ -262,7 +265,7 @@ def build_scene(
     dpi: int = 100,
     follow: bool | None = None,
     error_label: str = "position error (cm)",
-    error_max: float | None = None,
+    error_max: float | None = ERROR_MAX_CM,
     title: str | None = None,
 ) -> tuple[Scene, float]:
     """Sample the motions at the output times and lay out the figure; returns (scene, fps).
@@ -358,7 +361,7 @@ def render(
     start: float = 0.0,
     follow: bool | None = None,
     error_label: str = "position error (cm)",
-    error_max: float | None = None,
+    error_max: float | None = ERROR_MAX_CM,
     title: str | None = None,
 ) -> RenderInfo:
     """Write an animation of `motions` to `out_path` (.gif, or .mp4 with imageio-ffmpeg).
@@ -367,8 +370,9 @@ def render(
     layout:      "side" (a panel each) or "overlay" (one panel, a legend).
     labels:      one per motion (default: the motions' names).
     errors:      (T, J) per-joint errors of the second motion (T, J its frames and joints),
-                 colouring its joints on a colour bar from 0 to `error_max` (default: the 99th
-                 percentile, rounded up); NaN leaves a joint grey.
+                 colouring its joints on a colour bar from 0 to `error_max` (default
+                 ERROR_MAX_CM, 25 cm; None: the 99th percentile, rounded up); NaN leaves a
+                 joint grey.
     markers:     (T, M, 3) marker positions in metres, T = the first motion's frames.
     fps:         output rate (default min(first motion's fps, 30)); frames are skipped by time.
     start, max_seconds: the part of the clip to draw, seconds.

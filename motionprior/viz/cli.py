@@ -5,8 +5,12 @@
                      [--fps F] [--size WxH] [--follow | --no-follow] [--error-max CM]
 
 --color-by-error (two motions) colours the second motion's joints by their distance to the
-first's joints of the same name, in cm, frame by frame. A marker file is an NPZ with
-`positions` (T, M, 3) in metres, T the first motion's frames, and optionally `names` (M,).
+first's joints of the same name, in cm, frame by frame, on a scale of 0 to --error-max (25 cm,
+as reconstruction.gif). Two motions on different rigs (a native BVH and motionprior's
+canonical-body reconstruction.bvh) are both retargeted to the canonical body first, as the
+catalog loads clips (a T-pose first frame dropped). Markers are drawn (as diamonds) only with
+--markers: a marker recording (.csv or .npz, motionprior.recording) or an NPZ with `positions`
+(T, M, 3) in metres, T the first motion's frames, and optionally `names` (M,).
 Bad input ends with a one-line error and exit status 1 (2 for bad arguments).
 """
 
@@ -18,8 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
+from motionprior import canonical
 from motionprior.io import MotionFormatError, load_motion
 from motionprior.motion import Motion
+from motionprior.viz.animate import ERROR_MAX_CM
 
 PROG = "motionprior-view"
 
@@ -37,7 +43,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output file: .gif, or .mp4 (imageio-ffmpeg)")
     p.add_argument("--overlay", action="store_true", help="draw all motions in one panel")
     p.add_argument("--labels", help="comma-separated labels, one per motion")
-    p.add_argument("--markers", help="NPZ with positions (T, M, 3) metres [and names (M,)]")
+    p.add_argument(
+        "--markers",
+        help="draw markers (diamonds): a recording .csv/.npz, or an NPZ of positions (T, M, 3) m",
+    )
+    p.add_argument("--asf", help="the skeleton (.asf) of .amc motions (default: the one beside)")
     p.add_argument(
         "--color-by-error",
         action="store_true",
@@ -62,7 +72,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_false",
         help="one fixed camera over the whole clip",
     )
-    p.add_argument("--error-max", type=float, help="top of the colour scale, cm")
+    p.add_argument(
+        "--error-max",
+        type=float,
+        default=ERROR_MAX_CM,
+        help=f"top of the colour scale, cm (default {ERROR_MAX_CM:g}, as reconstruction.gif)",
+    )
     p.add_argument("--title", help="a title above the panels")
     return p
 
@@ -80,7 +95,15 @@ def parse_size(text: str | None) -> tuple[int, int] | None:
 
 
 def load_markers(path: str) -> np.ndarray:
-    """(T, M, 3) marker positions from an NPZ file, or InputError saying what is wrong."""
+    """(T, M, 3) marker positions from a recording (.csv, or an .npz in motionprior.recording's
+    format) or a plain NPZ of `positions`, or InputError saying what is wrong."""
+    from motionprior.recording import read_recording
+
+    if Path(path).suffix.lower() == ".csv":
+        try:
+            return read_recording(path).positions
+        except (ValueError, FileNotFoundError) as e:
+            raise InputError(str(e)) from None
     try:
         with open(path, "rb") as f:
             magic = f.read(4)
@@ -138,6 +161,27 @@ def _fit_markers(markers: np.ndarray, frames: int) -> tuple[np.ndarray, str | No
     )
 
 
+def _no_shared_joints(a: Motion, b: Motion) -> bool:
+    return not set(a.skeleton.joint_names) & set(b.skeleton.joint_names)
+
+
+def _canonical(motion: Motion, path: str, asf: str | None) -> Motion:
+    """`motion` on the canonical body (as the catalog loads it: rig detected from the joint
+    names, a T-pose first frame dropped); unchanged if it already is on it."""
+    if list(motion.skeleton.joint_names) == list(canonical.JOINTS):
+        return motion
+    from motionprior.cli.reconstruct import InputError as LoadError
+    from motionprior.cli.reconstruct import load_motion_file
+
+    try:
+        return load_motion_file(path, "motion", asf=asf).canonical
+    except LoadError as e:
+        raise InputError(
+            f"the two motions share no joint names and {path} cannot be retargeted to the "
+            f"canonical body ({e})"
+        ) from None
+
+
 def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() not in (".gif", ".mp4"):
@@ -161,9 +205,14 @@ def run(args: argparse.Namespace) -> int:
 
     motions = []
     for path in args.motions:
-        m = load_motion(path)
+        m = load_motion(path, asf=args.asf)
         m.name = Path(path).stem
         motions.append(m)
+    if args.color_by_error and _no_shared_joints(*motions):
+        motions = [
+            _canonical(m, path, args.asf) for m, path in zip(motions, args.motions, strict=True)
+        ]
+        print("note: the two motions share no joint names: both retargeted to the canonical body")
     markers = load_markers(args.markers) if args.markers else None
 
     # the part asked for, frame ranges per motion (they may have different rates)
