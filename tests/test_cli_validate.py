@@ -117,6 +117,17 @@ def test_guard_removes_only_a_fresh_run_directory(tmp_path, capsys):
     with pytest.raises(SystemExit), guard("prog", done, runs_root=runs):
         raise ConfigError("bad")
     assert (done / "metrics.json").is_file()
+    # a fit that fails half-way (TensorBoard events, no prior.pt) leaves nothing; one that
+    # fails after writing its result keeps it
+    for wrote_result in (False, True):
+        fit = runs / "priors" / f"fa-{wrote_result}"
+        (fit / ".hydra").mkdir(parents=True)
+        with pytest.raises(RuntimeError), guard("prog", fit, runs_root=runs, results=("prior.pt",)):
+            (fit / "tb").mkdir()
+            if wrote_result:
+                (fit / "prior.pt").write_bytes(b"")
+            raise RuntimeError("killed")
+        assert fit.exists() == wrote_result
 
 
 def _env() -> dict:

@@ -46,15 +46,15 @@ OmegaConf.register_new_resolver("matched_sigma", matched_sigma, replace=True)
 OmegaConf.register_new_resolver("or_default", lambda v, d: v or d, replace=True)
 
 
-def check_folds(cfg: DictConfig) -> None:
-    """The job's folds, from the catalog alone (no motion is loaded): ConfigError if the
-    category has no clips or a fold would leave no training clips."""
+def check_folds(cfg: DictConfig) -> list:
+    """The job's folds (protocol.Split), from the catalog alone (no motion is loaded):
+    ConfigError if the category has no clips or a fold would leave no training clips."""
     from motionprior.catalog import Catalog
     from motionprior.evaluation.protocol import make_splits
 
     try:
         cat = Catalog.read(cfg.data.root, cfg.data.catalog)
-        make_splits(
+        return make_splits(
             cat,
             cfg.data.category,
             cfg.data.db,
@@ -87,9 +87,19 @@ def quiet_lightning() -> None:
 @hydra.main(config_path=str(config_dir()), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> float:
     out = hydra_run_dir()
-    with guard(PROG, out, (ConfigError, ValueError, FileNotFoundError), cfg.paths.runs):
+    errors = (ConfigError, ValueError, FileNotFoundError)
+    with guard(PROG, out, errors, cfg.paths.runs, results=("metrics.json",)):
         checked(check_eval_config, cfg)
-        check_folds(cfg)
+        splits = check_folds(cfg)
+        if not (Path(out) / "metrics.json").exists() or cfg.eval.force:
+            # what the (long, quiet) job is about to do: one prior per fold is fitted or loaded
+            tests = sum(len(s.test) for s in splits)
+            train = sorted({len(s.train) for s in splits})
+            print(
+                f"{PROG}: {cfg.prior.name} prior, {cfg.data.category} clips, db={cfg.data.db}, "
+                f"{cfg.markerset.name} markers: {len(splits)} fold(s) over {tests} test clips, "
+                f"a prior per fold on {train[0]}-{train[-1]} clips (cached in {cfg.paths.cache})"
+            )
         quiet_lightning()
         from motionprior.evaluation.job import run_job
 

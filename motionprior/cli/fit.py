@@ -24,7 +24,7 @@ PROG = "motionprior-fit"
 
 @hydra.main(config_path=str(config_dir()), config_name="fit", version_base="1.3")
 def main(cfg: DictConfig) -> None:
-    with guard(PROG, hydra_run_dir(), runs_root=cfg.paths.runs):
+    with guard(PROG, hydra_run_dir(), runs_root=cfg.paths.runs, results=("prior.pt",)):
         checked(check_fit_config, cfg)
         fit(cfg)
 

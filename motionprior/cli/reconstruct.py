@@ -716,7 +716,7 @@ def _video(
 
 @hydra.main(config_path=str(config_dir()), config_name="reconstruct", version_base="1.3")
 def main(cfg: DictConfig) -> None:
-    with guard(PROG, hydra_run_dir(), runs_root=cfg.paths.runs):
+    with guard(PROG, hydra_run_dir(), runs_root=cfg.paths.runs, results=("reconstruction.bvh",)):
         run(cfg)
 
 

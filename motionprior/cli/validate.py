@@ -237,25 +237,39 @@ def guard(
     run_dir: str | os.PathLike | None,
     errors: tuple[type[BaseException], ...] = (ConfigError,),
     runs_root: str | os.PathLike | None = None,
+    results: tuple[str, ...] = (),
 ) -> Iterator[None]:
     """Run a CLI's body: any of `errors` ends it with one line `<prog>: error: ...` on stderr
-    and exit status 2; on any failure the run directory is removed if it was new (held only
-    Hydra's files when the run started), so failed runs leave no litter."""
+    and exit status 2. On any failure the run directory is removed if it was new (held only
+    Hydra's files when the run started) and none of the `results` files was written into it
+    since, so a failed run leaves no litter and a partly written result stays."""
     folder = Path(run_dir) if run_dir is not None else None
     fresh = folder is not None and (not folder.exists() or _only_hydra_files(folder))
     root = Path(runs_root) if runs_root is not None else None
+
+    def clean() -> None:
+        if fresh and not any((folder / name).exists() for name in results):
+            remove_run_dir(folder, root)
+
     try:
         yield
     except errors as e:
-        if fresh:
-            remove_run_dir(folder, root)
+        clean()
         msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
         print(f"{prog}: error: {' '.join(str(msg).split())}", file=sys.stderr)
+        if _multirun():  # Hydra records the job's failure and goes on with the sweep's others
+            raise
         raise SystemExit(2) from None
     except BaseException:
-        if fresh:
-            remove_run_dir(folder, root)
+        clean()
         raise
+
+
+def _multirun() -> bool:
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
 
 
 def hydra_run_dir() -> Path | None:
