@@ -190,3 +190,28 @@ def test_clis_fail_in_one_line_and_leave_no_directory(data_dir, tmp_path):
         assert words in lines[0], (name, lines[0])
         assert not runs[name].exists(), (name, sorted(runs[name].rglob("*")))
     assert not (tmp_path / "runs").exists()  # nothing under the default runs/ either
+
+
+def test_help_says_what_the_options_are(tmp_path):
+    """--help: our usage, options and examples, not Hydra's page and a dump of nulls."""
+    procs = {
+        prog: subprocess.Popen(
+            [sys.executable, "-m", f"motionprior.cli.{module}", "--help"],
+            cwd=tmp_path,
+            env=_env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for prog, module in (
+            ("motionprior-fit", "fit"),
+            ("motionprior-eval", "evaluate"),
+            ("motionprior-reconstruct", "reconstruct"),
+        )
+    }
+    for prog, proc in procs.items():
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 0, err
+        assert out.startswith(f"{prog}: ") and f"Usage: {prog}" in out, out[:300]
+        assert "Examples:" in out and "powered by Hydra" not in out and ": null" not in out
+    assert not any(tmp_path.iterdir())  # --help runs nothing and writes nothing
