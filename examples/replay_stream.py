@@ -12,7 +12,9 @@ stream from stalling behind slow frames: each frame's iteration budget is cut to
 before the next frame arrives (from the measured time per iteration; at least one), and when
 frames have piled up (the solve fell behind) the stream skips to the newest one, dropping the
 ones in between (their pose is the last solved one in --out). `--no-drop` solves every frame
-however late. Reported: the solve latency over the warm frames, and late (a pose ready after
+however late. Between frames the script busy-waits, as a live solver that owns its core would
+(`--sleep` to yield the core: a thread that slept wakes where other jobs ran, and solves
+slower). Reported: the solve latency over the warm frames, and late (a pose ready after
 the next frame arrived) and dropped frames, overall and after the first second (the warm-up).
 `--fast` solves every frame without sleeping ("kept up" then compares the p95 latency with the
 frame interval). The solver is Gauss-Newton (`--recon gn`, conf/recon/gn.yaml) on one thread:
@@ -70,6 +72,15 @@ def recon_config(name: str, window: int) -> ReconConfig:
     return ReconConfig(**{**values, "window": window})
 
 
+def wait_until(t: float, spin: bool) -> None:
+    """Wait until perf_counter() time `t`: busy (spin=True), as a live solver that owns its core
+    does (a thread that slept wakes on a core other jobs had, and solves slower), or asleep."""
+    if not spin:
+        time.sleep(max(0.0, t - time.perf_counter()))
+    while time.perf_counter() < t:
+        pass
+
+
 @dataclass
 class Replay:
     """What a replay gives, per frame of the recording (T frames)."""
@@ -89,13 +100,15 @@ def replay(
     fps: float,
     realtime: bool = True,
     drop: bool = True,
+    spin: bool = True,
 ) -> Replay:
     """Feed (T, M, 3) positions [(T, M, 3, 3) rotations] at `fps` (see the module docstring).
 
     Frame 0 is the cold start, solved before the clock starts; frame k >= 1 arrives
     (k - 1) / fps after. realtime=False: every frame is solved at once, none dropped.
     drop: skip to the newest arrived frame when behind, and cut each frame's iteration budget
-    to the time left before the next frame arrives.
+    to the time left before the next frame arrives. spin: busy-wait for the next frame (else
+    sleep).
     """
     T = positions.shape[0]
     interval = 1.0 / fps
@@ -130,7 +143,7 @@ def replay(
         if realtime:
             wait = arrival - time.perf_counter()
             if wait > 0:
-                time.sleep(wait)
+                wait_until(arrival, spin)
             elif drop:  # behind: jump to the newest frame that has arrived
                 newest = min(T - 1, int((time.perf_counter() - start) / interval) + 1)
                 if newest > k:
@@ -185,6 +198,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--no-drop", action="store_true", help="solve every frame, however late (no skipping)"
     )
+    ap.add_argument(
+        "--sleep", action="store_true", help="sleep between frames (default: busy-wait, hot core)"
+    )
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     ap.add_argument("--out", help="also write the streamed reconstruction as BVH")
     args = ap.parse_args(argv)
@@ -218,7 +234,9 @@ def main(argv: list[str] | None = None) -> int:
         f"replaying {rec.num_frames} frames at {rec.fps:g} fps ({rec.num_frames / rec.fps:.1f} s)"
         f" of {len(ms)} {ms.name} markers, {100 * rec.missing().mean():.1f}% missing; {stream}"
     )
-    r = replay(stream, rec.positions, rotations, rec.fps, not args.fast, not args.no_drop)
+    r = replay(
+        stream, rec.positions, rotations, rec.fps, not args.fast, not args.no_drop, not args.sleep
+    )
     solved = ~r.dropped
     solved[0] = False  # the cold frame
     s = latency_summary(r.latency[solved] if solved.any() else r.latency, rec.fps)
