@@ -250,7 +250,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"kept up: {'yes' if s['keeps_up'] else 'no'} (p95 latency vs the frame interval)")
     else:
         n = report(r, rec.fps)
-        verdict = "yes" if n["late_after_warmup"] == 0 and n["dropped_after_warmup"] == 0 else "no"
+        if n["frames_after_warmup"] == 0:
+            verdict = "n/a (the replay is not longer than a second)"
+        elif n["late_after_warmup"] == 0 and n["dropped_after_warmup"] == 0:
+            verdict = "yes"
+        else:
+            verdict = "no"
         print(
             f"kept up after the first second: {verdict} ({n['late_after_warmup']} late and "
             f"{n['dropped_after_warmup']} dropped of {n['frames_after_warmup']} frames); "

@@ -215,3 +215,13 @@ def test_help_says_what_the_options_are(tmp_path):
         assert out.startswith(f"{prog}: ") and f"Usage: {prog}" in out, out[:300]
         assert "Examples:" in out and "powered by Hydra" not in out and ": null" not in out
     assert not any(tmp_path.iterdir())  # --help runs nothing and writes nothing
+
+
+@pytest.mark.parametrize("name", ["config", "fit", "reconstruct"])
+def test_paths_stay_out_of_run_folder_names(name):
+    """data.root=/abs/path must not nest folders in runs/single/<overrides>/ (or any conf's)."""
+    with initialize_config_dir(str(config_dir()), version_base="1.3"):
+        cfg = compose(name, overrides=["data.root=/abs/data"], return_hydra_config=True)
+    excluded = set(cfg.hydra.job.config.override_dirname.exclude_keys)
+    assert {"data.root", "data.catalog", "paths.runs", "paths.cache", "out"} <= excluded
+    assert cfg.hydra.job_logging.handlers.keys() == {"console"}  # no empty <job>.log file

@@ -95,10 +95,16 @@ def main(cfg: DictConfig) -> float:
             # what the (long, quiet) job is about to do: one prior per fold is fitted or loaded
             tests = sum(len(s.test) for s in splits)
             train = sorted({len(s.train) for s in splits})
+            fits = (
+                "no prior to fit"
+                if cfg.prior.name == "none"
+                else f"a prior per fold on {train[0]}-{train[-1]} clips "
+                f"(cached in {cfg.paths.cache})"
+            )
             print(
                 f"{PROG}: {cfg.prior.name} prior, {cfg.data.category} clips, db={cfg.data.db}, "
                 f"{cfg.markerset.name} markers: {len(splits)} fold(s) over {tests} test clips, "
-                f"a prior per fold on {train[0]}-{train[-1]} clips (cached in {cfg.paths.cache})"
+                + fits
             )
         quiet_lightning()
         from motionprior.evaluation.job import run_job
