@@ -223,11 +223,6 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
     if cfg.eval.save_bvh:
         _save_bvhs(out / "bvh", module)
     _atomic_write(done, json.dumps(s, indent=1))
-    print(
-        f"err {s['err_deg']:.2f} deg/joint ({s['mpjpe_cm']:.2f} cm MPJPE) over {s['clips']} "
-        f"clips: {done}",
-        flush=True,
-    )
     return s
 
 
