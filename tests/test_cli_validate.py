@@ -45,9 +45,9 @@ def composed(name: str, overrides: list[str]):
         (["eval.dropout=1"], "eval.dropout must be in [0, 1)"),
         (["eval.max_test_seconds=0"], "eval.max_test_seconds must be positive"),
         (["data.fps=0"], "data.fps must be positive"),
-        (["+eval.group=clip"], "eval.group must be one of take, source; got 'clip'"),
-        (["+eval.skeleton=own"], "eval.skeleton must be one of subject, template"),
-        (["+eval.dry_run=maybe"], "eval.dry_run must be true or false, got 'maybe'"),
+        (["eval.group=clip"], "eval.group must be one of take, source; got 'clip'"),
+        (["eval.skeleton=own"], "eval.skeleton must be one of subject, template"),
+        (["eval.dry_run=maybe"], "eval.dry_run must be true or false, got 'maybe'"),
     ],
 )
 def test_eval_config_errors_name_the_option(overrides, words, data_dir):
@@ -63,7 +63,7 @@ def test_valid_eval_configs_pass(data_dir):
         [],
         ["eval.folds=1"],  # one fold is valid (whether the category allows it is the data's say)
         ["eval.folds=loo", "prior=none"],
-        ["+eval.group=source", "+eval.skeleton=template", "+eval.dry_run=true"],
+        ["eval.group=source", "eval.skeleton=template", "eval.dry_run=true"],
         ["experiment=paper"],
         ["experiment=smoke"],
     ):
@@ -149,7 +149,7 @@ def test_clis_fail_in_one_line_and_leave_no_directory(data_dir, tmp_path):
         "eval folds 1": (  # known once the catalog is read: punching has too few clips
             "evaluate",
             ["eval.folds=1", "data=punching"],
-            "fold 0 of punching/self leaves no training clips",
+            "fold 0 of punching/self leaves 0 training take(s)",
         ),
         "eval K": ("evaluate", ["prior.n_components=-3"], "prior.n_components must be an integer"),
         "recon sigma": (

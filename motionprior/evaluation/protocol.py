@@ -152,7 +152,8 @@ def make_splits(
     database's clips whose group is not in fold f: `self` the category's other groups,
     `whole` every other group of the catalog. A fold whose training clips hold fewer
     than `min_train_takes` takes raises TooFewTrainingTakes (a prior of one performance is a
-    template, not a statistical model: the cell is marked, not filled).
+    template, not a statistical model: under `group="source"` the cell is marked, not filled;
+    under `group="take"` it is a ValueError, too many folds for the category).
     """
     if db not in DATABASES:
         raise ValueError(f"data.db must be one of {list(DATABASES)}, got {db!r}")
@@ -167,9 +168,15 @@ def make_splits(
         train = tuple(c for c in pool if gid[c.key] not in held)
         takes = {c.take_id for c in train}
         if len(takes) < min_train_takes:
-            raise TooFewTrainingTakes(
-                f"fold {f} of {category}/{db} (held out by {group}: {sorted(held)}) leaves "
-                f"{len(takes)} training take(s), fewer than eval.min_train_takes={min_train_takes}"
+            # by source, a category may simply come from too few setups: the cell is n/a; by
+            # take, too few takes for the folds is a mistake in the options
+            error = TooFewTrainingTakes if group == "source" else ValueError
+            held_txt = (
+                f" (sources held out: {', '.join(sorted(held))})" if group == "source" else ""
+            )
+            raise error(
+                f"fold {f} of {category}/{db} leaves {len(takes)} training take(s), fewer than "
+                f"eval.min_train_takes={min_train_takes}{held_txt}"
             )
         splits.append(Split(f, test, train))
     return splits
