@@ -157,6 +157,7 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
             data_config(cfg),
             cache / "priors",
             featurizer=feat,
+            progress=cfg.eval.progress,
         )
         priors.append(prior)
         folds_info.append({"fold": split.fold, "test": [c.key for c in split.test], **info})

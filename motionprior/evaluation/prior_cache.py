@@ -80,12 +80,14 @@ def fit_or_load(
     cache_dir: str | os.PathLike,
     on_iteration: Callable[[int, float], None] | None = None,
     featurizer: PoseFeaturizer | None = None,
+    progress: bool = False,
 ) -> tuple[torch.nn.Module | None, PoseFeaturizer, dict]:
     """The fold's (prior, featurizer, info); fitted and cached unless already in the cache.
 
     prior_cfg:  {"name": ..., **options} or None (no prior: only the featurizer is built).
     data_cfg:   {"window", "stride", "max_windows", "fps", "seed"}.
     featurizer: a fixed pose layout to fit on (default: fitted on these clips' motions).
+    progress:   a progress bar over the EM iterations of a fit.
     """
     cache = Path(cache_dir)
     cache.mkdir(parents=True, exist_ok=True)
@@ -116,7 +118,9 @@ def fit_or_load(
         )
         options = {k: v for k, v in prior_cfg.items() if k != "name"}
         t0 = time.perf_counter()
-        prior = build_prior(prior_cfg["name"], **options).fit(X, on_iteration=on_iteration)
+        prior = build_prior(prior_cfg["name"], **options).fit(
+            X, on_iteration=on_iteration, verbose=progress
+        )
         info.update(
             fit_seconds=time.perf_counter() - t0,
             train_windows=int(X.shape[0]),
