@@ -27,9 +27,8 @@ def check(sweep: Path, take_of: dict[str, str]) -> list[str]:
         if "err_deg" in m:
             jobs.append((path.parent, m))
     joint_sets = {tuple(m["joints"]) for _, m in jobs}
-    print(
-        f"{sweep}: {len(jobs)} jobs, {len(joint_sets)} joint set(s) of {len(next(iter(joint_sets)))}"
-    )
+    sizes = sorted({len(js) for js in joint_sets})
+    print(f"{sweep}: {len(jobs)} jobs, {len(joint_sets)} joint set(s) of {sizes} joints")
     if len(joint_sets) != 1:
         failures.append(f"{sweep}: {len(joint_sets)} different joint sets")
     none = {}
