@@ -46,6 +46,9 @@ table3-loo: install
 	$(PAPER) data.db=self eval.folds=loo hydra.sweep.dir=runs/paper_loo > runs/paper-loo.log 2>&1
 	$(VENV)/bin/motionprior-tables runs/paper_loo --table 3
 
+# The paper's four constraints and plain IK (the extra diag / full rows are left to table3).
+PAPER4 := prior=fa,ppca,ksubspaces,isotropic,none
+
 # Stricter: hold out whole sources (capture setups; eval.group=source), one fold per source
 # group. A category of one source has no self database: its cells print n/a.
 table3-source: install
@@ -54,7 +57,7 @@ table3-source: install
 
 source-%:
 	@mkdir -p runs
-	$(PAPER) markerset=sparse6 eval.group=source eval.folds=loo data.db=$* hydra.sweep.dir=runs/paper_source > runs/paper_source-$*.log 2>&1
+	$(PAPER) $(PAPER4) markerset=sparse6 eval.group=source eval.folds=loo data.db=$* hydra.sweep.dir=runs/paper_source > runs/paper_source-$*.log 2>&1
 
 # No oracle skeleton: the solver gets a template body scaled to the markers (same priors as table3).
 table3-template: install
@@ -63,7 +66,7 @@ table3-template: install
 
 template-%:
 	@mkdir -p runs
-	$(PAPER) markerset=sparse6 eval.skeleton=template data.db=$* hydra.sweep.dir=runs/paper_template > runs/paper_template-$*.log 2>&1
+	$(PAPER) $(PAPER4) markerset=sparse6 eval.skeleton=template data.db=$* hydra.sweep.dir=runs/paper_template > runs/paper_template-$*.log 2>&1
 
 # Every job's splits.json for the paper grid, nothing loaded or fitted (seconds).
 splits: install
