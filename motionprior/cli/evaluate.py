@@ -50,20 +50,11 @@ def check_folds(cfg: DictConfig) -> list:
     """The job's folds (protocol.Split), from the catalog alone (no motion is loaded):
     ConfigError if the category has no clips or a fold would leave no training clips."""
     from motionprior.catalog import Catalog
-    from motionprior.evaluation.protocol import TooFewTrainingTakes, make_splits
+    from motionprior.evaluation.job import job_splits
+    from motionprior.evaluation.protocol import TooFewTrainingTakes
 
     try:
-        cat = Catalog.read(cfg.data.root, cfg.data.catalog)
-        return make_splits(
-            cat,
-            cfg.data.category,
-            cfg.data.db,
-            cfg.eval.folds,
-            cfg.eval.max_test_clips,
-            cfg.eval.seed,
-            group=cfg.eval.group,
-            min_train_takes=cfg.eval.min_train_takes,
-        )
+        return job_splits(cfg, Catalog.read(cfg.data.root, cfg.data.catalog))
     except TooFewTrainingTakes:
         return []  # not a mistake: the job marks its cell n/a (run_job writes why)
     except (FileNotFoundError, ValueError) as e:

@@ -40,7 +40,12 @@ from motionprior.evaluation.lightning_module import (
     collate,
 )
 from motionprior.evaluation.prior_cache import fit_or_load
-from motionprior.evaluation.protocol import TooFewTrainingTakes, check_disjoint, make_splits
+from motionprior.evaluation.protocol import (
+    Split,
+    TooFewTrainingTakes,
+    check_disjoint,
+    make_splits,
+)
 from motionprior.features import PoseFeaturizer
 from motionprior.markers import markerset_from_dict, synthesize_markers
 from motionprior.reconstruct import ReconConfig, Reconstructor
@@ -90,6 +95,20 @@ def job_hparams(cfg: DictConfig) -> dict:
     }
 
 
+def job_splits(cfg: DictConfig, cat: Catalog) -> list[Split]:
+    """The job's folds, from its config and the catalog alone (no motion is loaded)."""
+    return make_splits(
+        cat,
+        cfg.data.category,
+        cfg.data.db,
+        cfg.eval.folds,
+        cfg.eval.max_test_clips,
+        cfg.eval.seed,
+        group=cfg.eval.group,
+        min_train_takes=cfg.eval.min_train_takes,
+    )
+
+
 def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
     """Run (or skip, if already done) the job `cfg`; returns its metrics."""
     out = Path(out_dir)
@@ -105,16 +124,7 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
     cache = Path(cfg.paths.cache)
     hparams = job_hparams(cfg)
     try:
-        splits = make_splits(
-            cat,
-            cfg.data.category,
-            cfg.data.db,
-            cfg.eval.folds,
-            cfg.eval.max_test_clips,
-            cfg.eval.seed,
-            group=cfg.eval.group,
-            min_train_takes=cfg.eval.min_train_takes,
-        )
+        splits = job_splits(cfg, cat)
     except TooFewTrainingTakes as e:
         # the cell has no answer under this protocol: say so in the table, not a crash
         skipped = {"job": hparams, "skipped": str(e), "joints": list(canonical.JOINTS[1:])}
