@@ -24,7 +24,7 @@ SOLVERS = ("gn", "lbfgs")
 
 
 def rot_error(rec: Reconstructor, ref: Motion, out: Reconstruction, b: int = 0) -> float:
-    """Mean rotation error (degrees) over the 21 joints (the layout's) of sequence b of `out` (ref's)."""
+    """Mean rotation error (degrees) over the 21 joints of sequence b of `out` (ref's)."""
     n = int(out.lengths[b])
     e = sequence_errors(
         ref.slice(0, n),
