@@ -58,9 +58,10 @@ def _fmt(v: float | None, fmt: str) -> str:
 
 def _rows(cells: dict, fmt: str) -> list[list[str]]:
     priors = [p for p in PRIOR_ORDER if any(k[0] == p for k in cells)]
+    dbs = [(db, label) for db, label in DBS if any(k[1] == db for k in cells)]
     rows = []
     for p in priors:
-        for db, label in DBS:
+        for db, label in dbs:
             vals = [cells.get((p, db, c)) for c in PAPER_CATEGORIES]
             rows.append([PRIOR_NAMES[p], label] + [_fmt(v, fmt) for v in vals])
     return rows
@@ -125,12 +126,14 @@ def tables(
 
 
 def missing_cells(jobs: list[dict], markersets: list[str], priors: list[str]) -> list[tuple]:
+    """The cells of the databases the sweep ran (a self-only sweep has no whole cells)."""
     have = {(j["prior"], j["db"], j["category"], j["markerset"]) for j in jobs}
+    dbs = [db for db, _ in DBS if any(j["db"] == db for j in jobs)]
     return [
         (p, db, c, ms)
         for ms in markersets
         for p in priors
-        for db, _ in DBS
+        for db in dbs
         for c in PAPER_CATEGORIES
         if (p, db, c, ms) not in have
     ]
