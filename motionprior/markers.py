@@ -62,6 +62,11 @@ class Markerset:
 
 def markerset_from_dict(cfg: dict) -> Markerset:
     """A Markerset from the YAML layout {name, parts: {part: {marker: {joint, offset}}}}."""
+    if cfg.get("physical"):
+        raise ValueError(
+            f"markerset {cfg.get('name')} is a physical marker set (skin labels): read it with "
+            "motionprior.physical_markers.load_physical_markerset"
+        )
     markers = []
     for part, entries in cfg["parts"].items():
         for name, spec in entries.items():
