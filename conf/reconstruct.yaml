@@ -19,8 +19,15 @@ input: null             # a motion file (.bvh, .amc): markers synthesised from i
 asf: null               # the .asf of an .amc input (default: the catalog's, or the one beside it)
 rig_label: null         # conf/rig/<label>.yaml of the motion files (default: catalog's, or detected)
 fps: null               # rate of an input= motion (default: the prior's data rate)
-markers: null           # a marker recording (.csv, .npz; format in motionprior/recording.py)
-markers_up: y           # up axis of the recording's world: y (as motionprior writes), or z
+markers: null           # a marker recording: .csv, .npz (motionprior/recording.py), .c3d, .trc
+markers_up: null        # up axis of the recording's world, y or z (default: y for .csv/.npz/.trc;
+                        # a .c3d's own POINT:X_SCREEN/Y_SCREEN, else z)
+markers_units: null     # units of a .c3d/.trc that does not say (default mm)
+virtual: null           # with a physical markerset (cmu41, plugin_gait): solve on this virtual
+                        # set (sparse6) derived from its rigid clusters, not on the labels
+calibration_frames: 120 # physical markerset: calibrate bone lengths + marker offsets on these
+                        # first frames (0: none; the template / skeleton= body and set offsets)
+calibration_rounds: 10  # ... alternations of the pose and body steps
 reference: null         # with markers=: a motion file of the same take, to score against
 skeleton: null          # a motion file of the subject, for its bone lengths (default: input's or
                         # reference's; else a template body scaled to the recorded markers)

@@ -46,7 +46,10 @@ def markerset_for(names: list[str], name: str | None):
     if name:
         return load_markerset(name)
     for path in sorted((config_dir() / "markerset").glob("*.yaml")):
-        ms = load_markerset(path.stem)
+        try:
+            ms = load_markerset(path.stem)
+        except ValueError:  # a physical marker set (skin labels): not a solver markerset
+            continue
         if set(ms.names) == set(names):
             return ms
     raise InputError(f"no markerset in {config_dir() / 'markerset'} has the markers {names}")

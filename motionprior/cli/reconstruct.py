@@ -41,6 +41,7 @@ if TYPE_CHECKING:
     from motionprior.features import PoseFeaturizer
     from motionprior.markers import Markerset
     from motionprior.motion import Motion
+    from motionprior.physical_markers import PhysicalMarkerset
     from motionprior.priors import MixturePrior
     from motionprior.reconstruct import Reconstructor
     from motionprior.recording import Recording
@@ -79,6 +80,7 @@ class Prepared:
     source: LoadedMotion | None = None  # the input= motion (for the native BVH)
     held_out: set[str] = field(default_factory=set)
     notes: list[str] = field(default_factory=list)
+    body_given: bool = False  # the skeleton came from skeleton= (calibrate offsets only)
 
 
 # -- inputs --------------------------------------------------------------------------------
@@ -166,15 +168,38 @@ def load_motion_file(
     return LoadedMotion(native, canonical, tpose, clip.key if clip is not None else None)
 
 
-def load_recording(path: str | os.PathLike) -> Recording:
-    """read_recording, its errors as InputError."""
-    from motionprior.recording import read_recording
+def load_recording(
+    path: str | os.PathLike, units: str | None = None, up: str | None = None
+) -> Recording:
+    """A marker recording of any type (.csv, .npz, .c3d, .trc: `io.marker_files`), its errors
+    as InputError. units / up: how to read a C3D/TRC that does not say (None: its format's
+    default)."""
+    from motionprior.io.marker_files import read_marker_file
 
     path = _existing(str(path), "markers")
     try:
-        return read_recording(path)
+        return read_marker_file(path, units=units, up=up)
     except (ValueError, OSError) as e:
         raise InputError(str(e)) from None
+
+
+def _in_world_frame(path: str | os.PathLike) -> bool:
+    """Whether the reader of this file already turned it into the canonical world (C3D, TRC)."""
+    return Path(path).suffix.lower() in (".c3d", ".trc")
+
+
+def _rotate_up(rec: Recording, up: str | None) -> Recording:
+    """A .csv/.npz recording's world turned Y up (`up` y, z, or None for y)."""
+    from motionprior.recording import Recording
+
+    u = "y" if up is None else str(up).lower()
+    if u == "z":
+        w = _Z_UP_TO_Y
+        rot = None if rec.rotations is None else w @ rec.rotations
+        return Recording(rec.positions @ w.T, rot, rec.names, rec.fps)
+    if u != "y":
+        raise InputError(f"markers_up must be y or z, got {up!r}")
+    return rec
 
 
 def read_markers(
@@ -183,8 +208,6 @@ def read_markers(
     """The recording at `path` (or `rec`, already read from it) with its markers in the
     markerset's order (the same set of names required), in metres, Y up (`up="z"`: the
     recording's world is Z up and is rotated)."""
-    from motionprior.recording import Recording
-
     path = Path(path)
     rec = rec if rec is not None else load_recording(path)
     want, have = markerset.names, rec.names
@@ -199,13 +222,7 @@ def read_markers(
             + f" ({_markerset_hint(have)})"
         )
     rec = rec.select(want)
-    if str(up).lower() == "z":
-        w = _Z_UP_TO_Y
-        rot = None if rec.rotations is None else w @ rec.rotations
-        rec = Recording(rec.positions @ w.T, rot, rec.names, rec.fps)
-    elif str(up).lower() != "y":
-        raise InputError(f"markers_up must be y or z, got {up!r}")
-    return rec
+    return rec if _in_world_frame(path) else _rotate_up(rec, up)
 
 
 def _markerset_hint(names: list[str]) -> str:
@@ -227,9 +244,12 @@ def prepare_input(
     prior_fps: float,
     catalog: Catalog | None,
     recording: Recording | None = None,
+    physical: PhysicalMarkerset | None = None,
 ) -> Prepared:
     """Load and check the input (motion file, or the recording `markers=`, already read as
-    `recording` if given) before any prior is fitted."""
+    `recording` if given) before any prior is fitted. With a physical marker set, `markerset`
+    is its labels (`PhysicalMarkerset.as_markerset`): a recording is matched to its labels
+    (others ignored with a note) and an input= motion gives skin markers (positions)."""
     from motionprior.evaluation.corruption import corrupt_markers
     from motionprior.markers import synthesize_markers
 
@@ -264,7 +284,7 @@ def prepare_input(
         pos, rot = synthesize_markers(ref, markerset)
         pos, rot = corrupt_markers(
             pos,
-            rot if cfg.orientations else None,
+            rot if cfg.orientations and physical is None else None,
             noise_cm=float(cfg.noise_cm),
             noise_deg=float(cfg.noise_deg),
             dropout=float(cfg.dropout),
@@ -272,12 +292,21 @@ def prepare_input(
             rng=np.random.default_rng(int(cfg.seed)),
         )
         prep = Prepared(ref.name, ref.fps, pos, rot, skeleton, ref, src)
+        prep.body_given = True  # the input's own body (or skeleton=): offsets only
         if src.key:
             prep.held_out.add(src.key)
         return prep
 
-    rec = read_markers(cfg.markers, markerset, cfg.markers_up, recording)
-    pos, rot = rec.positions, rec.rotations if cfg.orientations else None
+    if physical is not None:
+        rec = recording if recording is not None else load_recording(cfg.markers)
+        try:
+            rec, notes = physical.match(rec, str(cfg.markers))
+        except ValueError as e:
+            raise InputError(str(e)) from None
+        rec = rec if _in_world_frame(cfg.markers) else _rotate_up(rec, cfg.markers_up)
+    else:
+        rec, notes = read_markers(cfg.markers, markerset, cfg.markers_up, recording), []
+    pos, rot = rec.positions, rec.rotations if cfg.orientations and physical is None else None
     if cfg.max_seconds:
         n = max(1, int(round(float(cfg.max_seconds) * rec.fps)))
         pos, rot = pos[:n], None if rot is None else rot[:n]
@@ -293,7 +322,7 @@ def prepare_input(
         )
     if not np.isfinite(pos).all(-1).any():
         raise InputError(f"{cfg.markers}: every marker sample is missing")
-    prep = Prepared(Path(cfg.markers).stem, rec.fps, pos, rot, None)
+    prep = Prepared(Path(cfg.markers).stem, rec.fps, pos, rot, None, notes=list(notes))
     if abs(rec.fps - prior_fps) > 1e-6 * prior_fps:
         prep.notes.append(
             f"the recording is at {rec.fps:g} fps but the prior models {prior_fps:g} fps motion "
@@ -315,16 +344,18 @@ def prepare_input(
             prep.held_out.add(ref_file.key)
     if body is not None:
         prep.skeleton = body.canonical.skeleton
-    elif prep.reference is not None:
+        prep.body_given = True
+    elif prep.reference is not None and physical is None:  # (a physical set calibrates it)
         prep.skeleton = prep.reference.skeleton
     else:
         from motionprior.template import template_skeleton
 
         prep.skeleton, scale = template_skeleton(pos, markerset)
-        prep.notes.append(
-            f"no skeleton= given: the template body scaled by {scale:.3f} to the markers "
-            "(pass skeleton=<a motion file of the subject> for its own bone lengths)"
-        )
+        if physical is None or not cfg.calibration_frames:
+            prep.notes.append(
+                f"no skeleton= given: the template body scaled by {scale:.3f} to the markers "
+                "(pass skeleton=<a motion file of the subject> for its own bone lengths)"
+            )
     return prep
 
 
@@ -421,6 +452,60 @@ def reconstruct_frames(
     return local, root, iters, latency
 
 
+def calibrate_physical(
+    cfg: DictConfig,
+    prep: Prepared,
+    physical: PhysicalMarkerset,
+    feat: PoseFeaturizer,
+    prior: MixturePrior | None,
+    recon: dict,
+) -> Markerset:
+    """Calibrate the subject on the first `calibration_frames` frames (bone lengths unless
+    skeleton= gave them, and the marker offsets), set prep.skeleton, and return the markerset
+    the take is solved with: the labels with their calibrated offsets, or (virtual=) the
+    virtual set derived from the clusters, prep's markers replaced by it."""
+    from motionprior.calibration import calibrate
+    from motionprior.markers import load_markerset
+    from motionprior.reconstruct import ReconConfig
+    from motionprior.recording import Recording
+
+    offsets = None
+    n = int(cfg.calibration_frames or 0)
+    if n > 0:
+        try:
+            cal = calibrate(
+                prep.positions[:n],
+                physical,
+                feat,
+                prior,
+                prep.skeleton,
+                ReconConfig(**recon),
+                rounds=int(cfg.calibration_rounds),
+                fit_scales=not prep.body_given,
+            )
+        except ValueError as e:
+            raise InputError(f"calibration: {e}") from None
+        prep.skeleton, offsets = cal.skeleton, cal.offsets
+        scales = ", ".join(f"{k} {v:.3f}" for k, v in cal.scales.items())
+        print(
+            f"calibrated on {cal.frames} frames: marker residual {cal.rms_mm[0]:.1f} -> "
+            f"{cal.rms_mm[-1]:.1f} mm RMS; "
+            + ("bone scales (vs the scaled template) " + scales if not prep.body_given else "")
+        )
+    if not cfg.virtual:
+        return physical.as_markerset(offsets)
+    T = prep.positions.shape[0]
+    rec = Recording(prep.positions, None, physical.labels, prep.fps)
+    try:
+        virt = physical.virtual_recording(rec, str(cfg.virtual), offsets)
+    except (KeyError, ValueError) as e:
+        raise InputError(f"virtual: {e.args[0] if e.args else e}") from None
+    prep.positions = virt.positions
+    prep.rotations = virt.rotations if cfg.orientations else None
+    assert prep.positions.shape[0] == T
+    return load_markerset(str(cfg.virtual))
+
+
 def _atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     tmp.write_text(text)
@@ -436,7 +521,10 @@ def run(cfg: DictConfig) -> dict:
     for key in ("input", "markers", "reference", "skeleton", "prior_file", "asf"):
         if cfg[key]:
             _existing(cfg[key], key)
-    recording = load_recording(cfg.markers) if cfg.markers and not cfg.input else None
+    recording = None
+    if cfg.markers and not cfg.input:
+        up = cfg.markers_up if _in_world_frame(cfg.markers) else None
+        recording = load_recording(cfg.markers, cfg.markers_units, up)
     import torch
 
     from motionprior import canonical
@@ -451,10 +539,20 @@ def run(cfg: DictConfig) -> dict:
 
     if cfg.threads:
         torch.set_num_threads(int(cfg.threads))
+    from motionprior.physical_markers import is_physical, physical_markerset_from_dict
+
+    physical = None
     try:
-        markerset = markerset_from_dict(OmegaConf.to_container(cfg.markerset, resolve=True))
+        ms_cfg = OmegaConf.to_container(cfg.markerset, resolve=True)
+        if is_physical(ms_cfg):
+            physical = physical_markerset_from_dict(ms_cfg)
+            markerset = physical.as_markerset()
+        else:
+            markerset = markerset_from_dict(ms_cfg)
     except (KeyError, ValueError, TypeError) as e:
         raise InputError(f"markerset: {e}") from None
+    if cfg.virtual and physical is None:
+        raise InputError(f"virtual={cfg.virtual} needs a physical markerset (e.g. cmu41)")
     recon = OmegaConf.to_container(cfg.recon, resolve=True)
 
     # 1. what the prior needs to know first (its frame rate), then the input, checked early
@@ -466,7 +564,7 @@ def run(cfg: DictConfig) -> dict:
     else:
         prior_fps = float(cfg.data.fps)
     catalog = _read_catalog(cfg, required=not cfg.prior_file)
-    prep = prepare_input(cfg, markerset, prior_fps, catalog, recording)
+    prep = prepare_input(cfg, markerset, prior_fps, catalog, recording, physical)
     if catalog is not None and prep.held_out:  # a held-out clip's twins (same take) go too
         takes = {c.take_id for c in catalog.clips if c.key in prep.held_out}
         prep.held_out |= {c.key for c in catalog.clips if c.take_id in takes}
@@ -513,6 +611,8 @@ def run(cfg: DictConfig) -> dict:
             "held_out": sorted(prep.held_out | {str(k) for k in cfg.train.exclude}),
             **{k: v for k, v in info.items() if k in ("key", "cached", "train_windows")},
         }
+    if physical is not None:
+        markerset = calibrate_physical(cfg, prep, physical, feat, prior, recon)
     try:
         rcfg = ReconConfig(**recon)
         reconstructor = Reconstructor(feat, prior, markerset, prep.skeleton, rcfg)
@@ -555,7 +655,10 @@ def run(cfg: DictConfig) -> dict:
     }
     summary: dict = {"outputs": written, "solver": solver_stats}
     if prep.reference is not None:
-        errs = sequence_errors(prep.reference, local, root)
+        # a physical set's body is calibrated: joint positions come from it
+        errs = sequence_errors(
+            prep.reference, local, root, prep.skeleton if physical is not None else None
+        )
         metrics = summarize([errs], list(feat.moving), list(canonical.JOINTS))
         metrics.pop("per_clip_deg", None)
         metrics.update(
