@@ -1,26 +1,31 @@
-"""Subject calibration: bone-length scales and marker offsets from the first frames of a take.
+"""Subject calibration: bone lengths and marker offsets from the first frames of a take.
 
 As production marker solvers do (calibrate proportions and marker offsets on a window of
 frames, then track): on N calibration frames of a physical-marker recording, minimise
 
-    sum_t sum_m |p_m(q_t; s, o) - c_tm|^2 / 2 sigma_p^2  -  sum_t log p(x(q_t))      (poses)
-      + sum_m |o_m - o_m^0|^2 / 2 sigma_o^2  +  sum_g (s_g - 1)^2 / 2 sigma_s^2       (body)
+    sum_t [ sum_m w_tm |p_m(q_t; b, o) - c_tm|^2 / 2 sigma_p^2  -  log p(x(q_t)) ]     (poses)
+      + sum_k |b_k - b_k^0|^2 / 2 sigma_b^2  +  sum_m |o_m - o_m^0|^2 / 2 sigma_o^2    (body)
 
-over the N poses q_t, the bone-length scales s_g of a few symmetric segment groups (`GROUPS`,
-relative to the initial body) and every marker's offset o_m in its joint's frame (o^0: the
-marker set's guess). It alternates two exact block steps, each lowering the energy:
+over the N poses q_t, every bone's offset vector b_k (the canonical skeleton's offset of
+joint k from its parent, so its length and direction; b^0: the initial body, the template
+scaled to the markers) and every marker's offset o_m in its joint's frame (o^0: the marker
+set's guess). The priors keep what the markers cannot see (a toe bone with no marker beyond
+the ankle, how the spine's length splits between its joints) at the initial body.
 
-* poses, body fixed: the N frames are independent problems of the per-frame MAP energy (the
-  prior, the marginal over one pose, regularises them), solved together by the batched
-  Gauss-Newton of `motionprior.gauss_newton.solve_frame`;
-* body, poses fixed: with the joint rotations fixed a marker's position is linear in the
-  scales and its offset, p_tm = root_t + sum_k s_g(k) G_t,parent(k) b_k + G_t,j(m) o_m
-  (b_k the initial bone offsets), so the body step is one linear least-squares solve.
+With the joint rotations fixed, a marker's position is linear in the body,
+p_tm = root_t + sum_{k on m's chain} G_t,parent(k) b_k + G_t,j(m) o_m, so
 
-The first poses come from tracking the N frames with the initial body (the template scaled to
-the markers). Block-coordinate descent converges more slowly than a joint Gauss-Newton step
-along directions that couple the blocks (a marker offset against a bone length); a fixed
-number of rounds (`rounds`) is run, and the marker residual reported.
+1. a few warm-up rounds alternate a pose step (the N frames' independent MAP problems,
+   body fixed, solved together by the batched Gauss-Newton of `gauss_newton.solve_frame`;
+   the prior, the marginal over one pose, regularises them) and an exact body step (one
+   linear least-squares solve, poses fixed);
+2. then Levenberg-Marquardt on everything at once (`_joint_gn`): the Gauss-Newton matrix
+   is block-arrow (one block per frame, the body block, their couplings); the frames are
+   eliminated by a Schur complement (one batched Cholesky), so a joint step costs about one
+   batched frame solve. Block alternation alone crawls along the directions that couple the
+   blocks (a marker offset against a bone); the joint steps do not.
+
+The first poses come from tracking the N frames with the initial body.
 """
 
 from __future__ import annotations
@@ -36,8 +41,7 @@ from motionprior.physical_markers import PhysicalMarkerset
 from motionprior.reconstruct import FrameEnergy, ReconConfig, Reconstructor, _wrap_rotvecs
 from motionprior.skeleton import Skeleton
 
-#: bone-length groups: each scales the offsets (from their parents) of these joints; the
-#: end sites of head, wrists and toes follow their joint's group
+#: segment groups, for reporting: each group's length ratio to the initial body
 GROUPS: dict[str, tuple[str, ...]] = {
     "hips": ("l_hip", "r_hip"),
     "thigh": ("l_knee", "r_knee"),
@@ -55,10 +59,11 @@ GROUPS: dict[str, tuple[str, ...]] = {
 class Calibration:
     """A calibrated subject.
 
-    skeleton: the canonical body with the calibrated bone lengths.
+    skeleton: the canonical body with the calibrated bones.
     offsets:  (M, 3) marker offsets in their joints' frames, metres (the set's label order).
-    scales:   group -> bone-length scale relative to the initial body.
-    rms_mm:   per round, the RMS marker residual (mm) over the calibration frames.
+    scales:   group -> summed bone length over the initial body's (GROUPS).
+    rms_mm:   the RMS marker residual (mm) over the calibration frames: tracked with the
+              initial body, after each warm-up round, after the joint steps.
     frames:   number of calibration frames.
     poses:    (N, n_q) the calibration frames' solved unknowns.
     """
@@ -71,90 +76,98 @@ class Calibration:
     poses: np.ndarray
 
 
-def group_of_joints(skeleton: Skeleton) -> np.ndarray:
-    """(J,) group index of each joint's bone (-1 for the root)."""
-    out = -np.ones(skeleton.num_joints, dtype=np.int64)
-    for g, joints in enumerate(GROUPS.values()):
-        for j in joints:
-            out[skeleton.index(j)] = g
-    return out
-
-
-def scaled_skeleton(base: Skeleton, scales: np.ndarray) -> Skeleton:
-    """`base` with each bone offset times its group's scale (scales (G,))."""
-    group = group_of_joints(base)
-    factor = np.where(group >= 0, scales[np.maximum(group, 0)], 1.0)
-    ends = {k: v * factor[k] for k, v in base.end_sites.items()}
+def skeleton_with_bones(base: Skeleton, bones: np.ndarray) -> Skeleton:
+    """`base` with bone offsets (J - 1, 3) (joints 1..J-1); end sites scaled with their bone."""
+    offsets = base.offsets.copy()
+    offsets[1:] = bones
+    ends = {}
+    for k, v in base.end_sites.items():
+        n0 = np.linalg.norm(base.offsets[k])
+        ends[k] = v * (np.linalg.norm(offsets[k]) / n0 if n0 > 1e-6 else 1.0)
     return Skeleton(
-        list(base.joint_names),
-        list(base.parents),
-        base.offsets * factor[:, None],
-        list(base.channels),
-        ends,
-        base.name,
+        list(base.joint_names), list(base.parents), offsets, list(base.channels), ends, base.name
     )
 
 
-def _body_step(
-    root: np.ndarray,
-    glob: np.ndarray,
-    base: Skeleton,
-    joints: np.ndarray,
-    c_pos: np.ndarray,
-    seen: np.ndarray,
-    off0: np.ndarray,
-    sigma_p: float,
-    sigma_o: float,
-    sigma_s: float,
-    fit_scales: bool,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Scales (G,) and offsets (M, 3) minimising the body energy with the rotations fixed.
+def group_scales(body: Skeleton, base: Skeleton) -> dict[str, float]:
+    """group -> summed bone length of `body` over `base`'s."""
+    out = {}
+    for g, names in GROUPS.items():
+        idx = [base.index(n) for n in names]
+        n0 = np.linalg.norm(base.offsets[idx], axis=1).sum()
+        out[g] = float(np.linalg.norm(body.offsets[idx], axis=1).sum() / n0) if n0 > 1e-6 else 1.0
+    return out
 
-    root (N, 3), glob (N, J, 3, 3) global joint rotations, joints (M,) marker joints, c_pos
-    (N, M, 3) targets, seen (N, M) bool."""
-    N, M = c_pos.shape[:2]
-    G = len(GROUPS)
-    group = group_of_joints(base)
-    parents = base.parents
-    # d p_tm / d s_g = sum over the bones k on the chain root..j(m) in group g of G_t,p(k) b_k
-    bone = np.einsum("njab,jb->nja", glob[:, parents[1:]], base.offsets[1:])  # (N, J-1, 3)
-    chain = np.zeros((M, base.num_joints), dtype=bool)
+
+def _chains(base: Skeleton, joints: np.ndarray) -> np.ndarray:
+    """(M, J - 1) bool: bone k (joint k + 1) lies on marker m's chain from the root."""
+    out = np.zeros((len(joints), base.num_joints - 1), dtype=bool)
     for m, j in enumerate(joints):
         while j > 0:
-            chain[m, j] = True
-            j = parents[j]
-    onehot = np.zeros((base.num_joints - 1, G))
-    onehot[np.arange(base.num_joints - 1), np.maximum(group[1:], 0)] = group[1:] >= 0
-    ds = np.einsum("nka,mk,kg->nmag", bone, chain[:, 1:].astype(float), onehot)  # (N, M, 3, G)
-    do = glob[:, joints]  # (N, M, 3, 3): d p / d o_m
-    rows_s = ds[seen]  # (R, 3, G)
-    rows_o = do[seen]  # (R, 3, 3)
-    m_of = np.broadcast_to(np.arange(M), (N, M))[seen]
-    target = c_pos[seen] - root[np.nonzero(seen)[0]]  # (R, 3)
-    R = rows_s.shape[0]
-    n_x = G + 3 * M
-    A = np.zeros((R, 3, n_x))
-    if fit_scales:
-        A[..., :G] = rows_s
-        b = target
-    else:
-        b = target - rows_s.sum(-1)  # scales fixed at 1
-    for k in range(3):
-        A[np.arange(R), :, G + 3 * m_of + k] = rows_o[:, :, k]
-    A = A.reshape(3 * R, n_x) / sigma_p
-    b = b.reshape(3 * R) / sigma_p
-    # priors on the body: offsets near the marker set's guess, scales near the initial body
-    reg_a = [np.hstack([np.zeros((3 * M, G)), np.eye(3 * M) / sigma_o])]
-    reg_b = [off0.ravel() / sigma_o]
-    reg_s = np.zeros((G, n_x))
-    reg_s[:, :G] = np.eye(G) / (sigma_s if fit_scales else 1e-6)
-    reg_a.append(reg_s)
-    reg_b.append(np.ones(G) / (sigma_s if fit_scales else 1e-6))
-    A = np.vstack([A, *reg_a])
-    b = np.concatenate([b, *reg_b])
-    x = np.linalg.lstsq(A, b, rcond=None)[0]
-    scales = x[:G] if fit_scales else np.ones(G)
-    return scales, x[G:].reshape(M, 3)
+            out[m, j - 1] = True
+            j = base.parents[j]
+    return out
+
+
+def _body_jacobian(
+    glob: torch.Tensor, base: Skeleton, joints: np.ndarray, basis: torch.Tensor
+) -> torch.Tensor:
+    """(N, M, 3, n_z + 3 M) d p_tm / d (body parameters z, offsets) from global rotations
+    (N, J, 3, 3): G_t,parent(k) for the bones on the marker's chain (times d bones / d z =
+    `basis`, (3 (J - 1), n_z)), G_t,j(m) for its own offset."""
+    N, J, M = glob.shape[0], base.num_joints, len(joints)
+    nb = 3 * (J - 1)
+    chain = torch.as_tensor(_chains(base, joints), dtype=glob.dtype)  # (M, J-1)
+    par = glob[:, base.parents[1:]]  # (N, J-1, 3, 3)
+    nz = basis.shape[1]
+    jac = glob.new_zeros(N, M, 3, nz + 3 * M)
+    jb = torch.einsum("nkab,mk->nmakb", par, chain).reshape(N, M, 3, nb)
+    jac[..., :nz] = jb @ basis
+    do = glob[:, torch.as_tensor(joints)]  # (N, M, 3, 3)
+    for m in range(M):
+        jac[:, m, :, nz + 3 * m : nz + 3 * m + 3] = do[:, m]
+    return jac
+
+
+def body_basis(base: Skeleton, groups: dict[str, tuple[str, ...]] | None) -> torch.Tensor:
+    """(3 (J - 1), n_z): bones = basis @ z. groups None: z is every bone vector (identity);
+    else one length scale per group, z_g multiplying the base bones of its joints (bones in no
+    group stay as they are: a column of zeros would pin nothing, so they are left out)."""
+    nb = 3 * (base.num_joints - 1)
+    if groups is None:
+        return torch.eye(nb, dtype=torch.float64)
+    basis = torch.zeros(nb, len(groups), dtype=torch.float64)
+    for g, names in enumerate(groups.values()):
+        for n in names:
+            k = base.index(n) - 1
+            basis[3 * k : 3 * k + 3, g] = torch.as_tensor(base.offsets[k + 1])
+    return basis
+
+
+def _body_step(
+    root: torch.Tensor,
+    glob: torch.Tensor,
+    base: Skeleton,
+    joints: np.ndarray,
+    basis: torch.Tensor,
+    c_pos: torch.Tensor,
+    weight: torch.Tensor,
+    prior_mean: torch.Tensor,
+    prior_sd: torch.Tensor,
+    sigma_p: float,
+) -> torch.Tensor:
+    """The body (bones, offsets flattened) minimising the energy with the poses fixed: one
+    weighted linear least-squares solve. root (N, 3), glob (N, J, 3, 3), c_pos (N, M, 3),
+    weight (N, M), prior_mean / prior_sd (n_b,)."""
+    N, M = c_pos.shape[:2]
+    jac = _body_jacobian(glob, base, joints, basis)  # (N, M, 3, n_b)
+    sw = (weight.sqrt() / sigma_p)[..., None, None]
+    a = (jac * sw).reshape(N * M * 3, -1)
+    b = ((c_pos - root[:, None]) * sw[..., 0]).reshape(-1)
+    reg = torch.diag(1.0 / prior_sd)
+    a = torch.cat([a, reg])
+    b = torch.cat([b, prior_mean / prior_sd])
+    return torch.linalg.lstsq(a, b[:, None]).solution[:, 0]
 
 
 def calibrate(
@@ -165,28 +178,37 @@ def calibrate(
     skeleton: Skeleton,
     config: ReconConfig,
     *,
-    rounds: int = 8,
-    fit_scales: bool = True,
-    sigma_offset: float = 0.02,
-    sigma_scale: float = 0.15,
+    rounds: int = 4,
+    joint_iter: int = 20,
+    fit_bones: bool = True,
+    groups: dict[str, tuple[str, ...]] | None = GROUPS,
+    sigma_offset: float = 0.01,
+    sigma_bone: float = 0.1,
     max_iter: int = 10,
 ) -> Calibration:
     """Calibrate the body and marker offsets on (N, M, 3) positions of `physical`'s labels
     (metres, Y up, NaN missing), starting from `skeleton` (canonical) and the set's offsets.
 
-    config: the solver settings (sigma_p, prior weight, ...; solver gn is used for the pose
-    step). fit_scales=False keeps the bone lengths (a known skeleton) and fits the offsets."""
+    config: the solver settings (sigma_p, prior weight, ...; gn for the pose steps). rounds:
+    warm-up alternations; joint_iter: then joint Levenberg-Marquardt iterations. sigma_offset,
+    sigma_bone: prior sd (metres, per coordinate) of the offsets around the set's guess and of
+    the bones around `skeleton`'s. fit_bones=False keeps `skeleton` (a known body) and fits
+    the offsets only. groups: the body is one length scale per group of bones (default
+    `GROUPS`: few unknowns, symmetric), or every bone's offset vector (None; then sigma_bone is
+    in metres, else it is the scales' sd)."""
+    from motionprior.gauss_newton import solve_frame
+
     if positions.ndim != 3 or positions.shape[1:] != (len(physical), 3):
         raise ValueError(f"positions must be (N, {len(physical)}, 3), got {positions.shape}")
     seen = np.isfinite(positions).all(-1)
     if seen.sum() < 3 * len(physical):
         raise ValueError("too few marker samples to calibrate on")
-    N = positions.shape[0]
+    N, M = positions.shape[:2]
+    J = skeleton.num_joints
     cfg = ReconConfig(**{**config.__dict__, "solver": "gn"})
     off0 = physical.offsets
-    offsets = off0.copy()
     joints = np.array([canonical.INDEX[m.joint] for m in physical.markers])
-    rec = Reconstructor(featurizer, prior, physical.as_markerset(offsets), skeleton, cfg)
+    rec = Reconstructor(featurizer, prior, physical.as_markerset(off0), skeleton, cfg)
     # first poses: track the frames with the initial body (warm starts, temporal prior)
     solver = rec.start([skeleton])
     q = torch.stack([solver.step(torch.as_tensor(positions[t][None])).q[0] for t in range(N)])
@@ -194,59 +216,140 @@ def calibrate(
     weight = torch.as_tensor(seen, dtype=torch.float64)
     prior1 = rec.by_history[0][0] if rec.by_history else None
     history = torch.zeros(N, 0, dtype=torch.float64)
-    scales = np.ones(len(GROUPS))
-    body = skeleton
-    rms: list[float] = []
+    basis = body_basis(skeleton, groups)
+    nb = basis.shape[1]
+    z0 = torch.as_tensor(skeleton.offsets[1:]).reshape(-1) if groups is None else torch.ones(nb)
+    z0 = z0.to(torch.float64)
+    mean = torch.cat([z0.to(torch.float64), torch.as_tensor(off0).reshape(-1)])
+    sd = torch.cat(
+        [torch.full((nb,), sigma_bone if fit_bones else 1e-7), torch.full((3 * M,), sigma_offset)]
+    ).to(torch.float64)
+    x = mean.clone()
+    fixed = torch.as_tensor(skeleton.offsets[1:]).reshape(-1) - basis @ z0  # bones in no group
 
-    def residual_mm(body: Skeleton) -> float:
+    def bones(x: torch.Tensor) -> np.ndarray:
+        return (basis @ x[:nb] + fixed).reshape(J - 1, 3).numpy()
+
+    def apply(x: torch.Tensor) -> Skeleton:
+        rec.marker_layer.offsets.copy_(x[nb:].reshape(M, 3))
+        return skeleton_with_bones(skeleton, bones(x))
+
+    def residual_mm(q: torch.Tensor, body: Skeleton) -> float:
         energy = FrameEnergy(rec, [body] * N)
         with torch.no_grad():
-            local = energy.rotations(q)
-            pos, glob = rec.fk(q[:, :3], local, energy.offsets)
+            pos, glob = rec.fk(q[:, :3], energy.rotations(q), energy.offsets)
             mp, _ = rec.marker_layer(pos, glob)
         d = (mp.numpy() - positions)[seen]
         return float(np.sqrt((d**2).sum(-1).mean()) * 1e3)
 
-    rms.append(residual_mm(body))
-    from motionprior.gauss_newton import solve_frame
-
+    body = apply(x)
+    rms = [residual_mm(q, body)]
     for _ in range(rounds):
         with torch.no_grad():
             energy = FrameEnergy(rec, [body] * N)
-            local = energy.rotations(q)
-            _, glob = rec.fk(q[:, :3], local, energy.offsets)
-        scales, offsets = _body_step(
-            q[:, :3].numpy(),
-            glob.numpy(),
-            skeleton,
-            joints,
-            np.nan_to_num(positions),
-            seen,
-            off0,
-            cfg.sigma_p,
-            sigma_offset,
-            sigma_scale,
-            fit_scales,
+            _, glob = rec.fk(q[:, :3], energy.rotations(q), energy.offsets)
+        x = _body_step(
+            q[:, :3], glob, skeleton, joints, basis, c_pos, weight, mean, sd, cfg.sigma_p
         )
-        body = scaled_skeleton(skeleton, scales)
-        rec.marker_layer.offsets.copy_(torch.as_tensor(offsets))
+        body = apply(x)
         energy = FrameEnergy(rec, [body] * N)
         res = solve_frame(energy, q, c_pos, None, weight, history, prior1, cfg, max_iter)
         q = _wrap_rotvecs(res.x.detach())
-        rms.append(residual_mm(body))
+        rms.append(residual_mm(q, body))
+    if joint_iter > 0:
+        q, x = _joint_gn(
+            rec, q, x, apply, skeleton, joints, basis, c_pos, weight, prior1, mean, sd, joint_iter
+        )
+        body = apply(x)
+        rms.append(residual_mm(q, body))
     return Calibration(
-        body,
-        offsets,
-        {g: float(s) for g, s in zip(GROUPS, scales, strict=True)},
-        rms,
-        N,
-        q.numpy(),
+        body, x[nb:].reshape(M, 3).numpy(), group_scales(body, skeleton), rms, N, q.numpy()
     )
 
 
+@torch.no_grad()
+def _joint_gn(
+    rec: Reconstructor,
+    q: torch.Tensor,
+    x: torch.Tensor,
+    apply,
+    base: Skeleton,
+    joints: np.ndarray,
+    basis: torch.Tensor,
+    c_pos: torch.Tensor,
+    weight: torch.Tensor,
+    prior: torch.nn.Module | None,
+    mean: torch.Tensor,
+    sd: torch.Tensor,
+    iterations: int,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Levenberg-Marquardt on the whole calibration energy, poses q (N, n_q) and body x
+    (body parameters, offsets) together; steps are accepted where the energy decreases.
+    apply(x) sets the marker offsets and returns the skeleton of x."""
+    from motionprior.gauss_newton import (
+        _curvature,
+        _evaluate,
+        _Problems,
+        frame_prior,
+        marker_jacobian,
+    )
+
+    cfg = rec.config
+    N, n_q = q.shape
+    fp = None if prior is None else frame_prior(prior, q.new_zeros(N, 0), n_q - 3)
+
+    def state(q: torch.Tensor, x: torch.Tensor):
+        energy = FrameEnergy(rec, [apply(x)] * N)
+        p = _Problems(c_pos, None, weight, energy.offsets, fp)
+        pt = _evaluate(energy.model, p, q, cfg)
+        return energy, p, pt, float(pt.e.sum() + 0.5 * ((x - mean) / sd).square().sum())
+
+    energy, p, pt, e = state(q, x)
+    lam, gain = 1e-3, np.inf
+    h_reg = 1.0 / sd.square()
+    for _ in range(iterations):
+        g_q, h_qq, _ = _curvature(energy.model, p, pt, cfg, "mixture")
+        m = pt.markers
+        j_q = marker_jacobian(energy.model, m, cfg.sigma_p, cfg.sigma_r)  # (N, 3M, n_q)
+        _, glob = rec.fk(q[:, :3], m.local, energy.offsets)
+        j_b = _body_jacobian(glob, base, joints, basis) * (m.sw / cfg.sigma_p)[..., None]
+        j_b = j_b.flatten(1, 2)
+        h_qb = j_q.transpose(1, 2) @ j_b  # (N, n_q, n_b)
+        h_bb = torch.einsum("nri,nrj->ij", j_b, j_b) + torch.diag(h_reg)
+        g_b = torch.einsum("nri,nr->i", j_b, m.res) + (x - mean) * h_reg
+        accepted = False
+        while lam < 1e8:
+            a_q = h_qq.clone()
+            dq = torch.diagonal(a_q, dim1=1, dim2=2)
+            dq += lam * dq.clamp_min(1e-9)
+            chol, info = torch.linalg.cholesky_ex(a_q)
+            a_b = h_bb.clone()
+            db = torch.diagonal(a_b)
+            db += lam * db.clamp_min(1e-9)
+            if bool((info == 0).all()):
+                xq = torch.cholesky_solve(h_qb, chol)  # H_qq^-1 H_qb (N, n_q, n_b)
+                yq = torch.cholesky_solve(g_q[..., None], chol)[..., 0]  # H_qq^-1 g_q
+                schur = a_b - torch.einsum("nqi,nqj->ij", h_qb, xq)
+                d_body = -torch.linalg.solve(schur, g_b - torch.einsum("nqi,nq->i", h_qb, yq))
+                d_pose = -(yq + (xq @ d_body[:, None])[..., 0])
+                new = state(q + d_pose, x + d_body)
+                if np.isfinite(new[3]) and new[3] < e:
+                    q, x = q + d_pose, x + d_body
+                    gain = e - new[3]
+                    energy, p, pt, e = new
+                    lam = max(lam / 3, 1e-9)
+                    accepted = True
+                    break
+            lam *= 4
+        if not accepted or gain < 1e-7 * abs(e):
+            break
+    state(q, x)  # leave the marker layer at the accepted body
+    return _wrap_rotvecs(q), x
+
+
 def bone_length_errors(calibrated: Skeleton, reference: Skeleton) -> dict[str, float]:
-    """Relative bone-length error |L_cal - L_ref| / L_ref per bone (joint name, root and
-    zero-length bones left out)."""
+    """Relative bone-length error |L_cal - L_ref| / L_ref per bone (joint name; the root and
+    bones under 1 mm in the reference left out)."""
     out = {}
     for j, name in enumerate(reference.joint_names[1:], start=1):
         ref = float(np.linalg.norm(reference.offsets[j]))

@@ -41,12 +41,11 @@ def overrides(data_dir: Path, runs: Path, tmp: Path) -> list[str]:
         "prior.latent_dim=2",
         "prior.max_iter=20",
         "recon=gn",
-        "recon.sigma_p=0.005",
         f"paths.runs={runs}",
         "progress=false",
         f"out={tmp / 'out'}",
         "calibration_frames=30",
-        "calibration_rounds=4",
+        "calibration_rounds=2",
     ]
 
 

@@ -481,7 +481,7 @@ def calibrate_physical(
                 prep.skeleton,
                 ReconConfig(**recon),
                 rounds=int(cfg.calibration_rounds),
-                fit_scales=not prep.body_given,
+                fit_bones=not prep.body_given,
             )
         except ValueError as e:
             raise InputError(f"calibration: {e}") from None
@@ -490,7 +490,7 @@ def calibrate_physical(
         print(
             f"calibrated on {cal.frames} frames: marker residual {cal.rms_mm[0]:.1f} -> "
             f"{cal.rms_mm[-1]:.1f} mm RMS; "
-            + ("bone scales (vs the scaled template) " + scales if not prep.body_given else "")
+            + ("bone lengths vs the scaled template: " + scales if not prep.body_given else "")
         )
     if not cfg.virtual:
         return physical.as_markerset(offsets)

@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import math
 import socket
+import struct
 import sys
 import time
 from dataclasses import dataclass, field
@@ -120,32 +121,42 @@ def _mirror_quat(R: np.ndarray) -> np.ndarray:
     return np.stack([wxyz[:, 1], -wxyz[:, 2], -wxyz[:, 3], wxyz[:, 0]], axis=1)
 
 
+def _osc_string(text: str) -> bytes:
+    """An OSC string: UTF-8, NUL-terminated, padded to a multiple of 4 bytes."""
+    b = text.encode() + b"\0"
+    return b + b"\0" * (-len(b) % 4)
+
+
+_ROOT_HEAD = _osc_string("/VMC/Ext/Root/Pos") + _osc_string(",sfffffff") + _osc_string("Hips")
+_BONE_HEAD = {
+    name: _osc_string("/VMC/Ext/Bone/Pos") + _osc_string(",sfffffff") + _osc_string(bone)
+    for name, bone in UNITY_BONES.items()
+}
+_T_HEAD = _osc_string("/VMC/Ext/T") + _osc_string(",f")
+_OK = _osc_string("/VMC/Ext/OK") + _osc_string(",i") + struct.pack(">i", 1)
+_POSE_HEAD = _osc_string(POSE_ADDRESS) + _osc_string(",id")
+_BUNDLE_HEAD = _osc_string("#bundle") + struct.pack(">Q", 1)  # time tag 1: immediately
+
+
 def pose_bundle(
     frame: int, send_time: float, joints: list[str], local: np.ndarray, root: np.ndarray, t: float
 ) -> bytes:
-    """The VMC-style OSC bundle of one pose: local (J, 3, 3), root (3,) metres."""
-    from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
-    from pythonosc.osc_message_builder import OscMessageBuilder
+    """The VMC-style OSC bundle of one pose: local (J, 3, 3), root (3,) metres.
 
-    q = _mirror_quat(local)
-    bundle = OscBundleBuilder(IMMEDIATELY)
-
-    def msg(address: str, *args: tuple[object, str]) -> None:
-        m = OscMessageBuilder(address)
-        for v, kind in args:
-            m.add_arg(v, kind)
-        bundle.add_content(m.build())
-
-    p = (-float(root[0]), float(root[1]), float(root[2]))
-    msg("/VMC/Ext/Root/Pos", ("Hips", "s"), *[(v, "f") for v in p], *[(v, "f") for v in q[0]])
+    Encoded directly (the message heads are constant): python-osc's builders take ~2 ms for
+    the 25 messages, a quarter of a 120 Hz frame; this takes ~0.1 ms (the test parses it back
+    with python-osc)."""
+    q = _mirror_quat(local).tolist()  # Python floats: struct packs numpy scalars slowly
+    r = [float(v) for v in root]
+    parts = [_ROOT_HEAD + struct.pack(">7f", -r[0], r[1], r[2], *q[0])]
+    zero = (0.0, 0.0, 0.0)
     for j, name in enumerate(joints):
-        bone = UNITY_BONES.get(name)
-        if bone is not None:
-            msg("/VMC/Ext/Bone/Pos", (bone, "s"), *[(0.0, "f")] * 3, *[(v, "f") for v in q[j]])
-    msg("/VMC/Ext/T", (float(t), "f"))
-    msg("/VMC/Ext/OK", (1, "i"))
-    msg(POSE_ADDRESS, (int(frame), "i"), (float(send_time), "d"))
-    return bundle.build().dgram
+        head = _BONE_HEAD.get(name)
+        if head is not None:
+            parts.append(head + struct.pack(">7f", *zero, *q[j]))
+    parts += [_T_HEAD + struct.pack(">f", t), _OK]
+    parts.append(_POSE_HEAD + struct.pack(">id", int(frame), float(send_time)))
+    return _BUNDLE_HEAD + b"".join(struct.pack(">i", len(m)) + m for m in parts)
 
 
 @dataclass
