@@ -28,6 +28,7 @@ virtual: null           # with a physical markerset (cmu41, plugin_gait): solve 
 calibration_frames: 120 # physical markerset: calibrate bone lengths + marker offsets on these
                         # first frames (0: none; the template / skeleton= body and set offsets)
 calibration_rounds: 4   # ... warm-up alternations of the pose and body steps (then joint steps)
+calibration_prior_weight: 0.01  # ... the pose prior's weight while calibrating
 reference: null         # with markers=: a motion file of the same take, to score against
 skeleton: null          # a motion file of the subject, for its bone lengths (default: input's or
                         # reference's; else a template body scaled to the recorded markers)

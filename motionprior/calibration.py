@@ -41,18 +41,39 @@ from motionprior.physical_markers import PhysicalMarkerset
 from motionprior.reconstruct import FrameEnergy, ReconConfig, Reconstructor, _wrap_rotvecs
 from motionprior.skeleton import Skeleton
 
-#: segment groups, for reporting: each group's length ratio to the initial body
+#: the body's unknowns by default: one length scale per group of bones (directions stay the
+#: initial body's, the canonical T-pose axes, so joint rotations keep their meaning): each
+#: limb bone on its own (markers on both ends), symmetric groups for what the markers see less
 GROUPS: dict[str, tuple[str, ...]] = {
     "hips": ("l_hip", "r_hip"),
-    "thigh": ("l_knee", "r_knee"),
-    "shank": ("l_ankle", "r_ankle"),
+    "l_thigh": ("l_knee",),
+    "r_thigh": ("r_knee",),
+    "l_shank": ("l_ankle",),
+    "r_shank": ("r_ankle",),
     "foot": ("l_toe", "r_toe"),
     "spine": ("spine", "spine1", "spine2", "neck", "l_collar", "r_collar"),
     "head": ("head",),
     "shoulder": ("l_shoulder", "r_shoulder"),
-    "upper_arm": ("l_elbow", "r_elbow"),
-    "forearm": ("l_wrist", "r_wrist"),
+    "l_upper_arm": ("l_elbow",),
+    "r_upper_arm": ("r_elbow",),
+    "l_forearm": ("l_wrist",),
+    "r_forearm": ("r_wrist",),
 }
+
+
+#: bones that may be calibrated as free offset vectors (length and direction) with `free=`:
+#: it fits the markers as well, but a bone off its canonical axis changes what the joint
+#: rotations mean (the experiment's rotation errors grow several-fold), so none by default
+FREE_BONES = (
+    "l_knee",
+    "r_knee",
+    "l_ankle",
+    "r_ankle",
+    "l_elbow",
+    "r_elbow",
+    "l_wrist",
+    "r_wrist",
+)
 
 
 @dataclass
@@ -129,19 +150,31 @@ def _body_jacobian(
     return jac
 
 
-def body_basis(base: Skeleton, groups: dict[str, tuple[str, ...]] | None) -> torch.Tensor:
-    """(3 (J - 1), n_z): bones = basis @ z. groups None: z is every bone vector (identity);
-    else one length scale per group, z_g multiplying the base bones of its joints (bones in no
-    group stay as they are: a column of zeros would pin nothing, so they are left out)."""
+def body_basis(
+    base: Skeleton, groups: dict[str, tuple[str, ...]] | None, free: tuple[str, ...] = ()
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """bones (3 (J - 1),) = basis (3 (J - 1), n_z) @ z, and which z are scales (n_z,) bool.
+
+    groups None: z is every bone's offset vector (identity). Else z is one length scale per
+    group (multiplying the base bones of its joints), then the offset vectors of the `free`
+    joints (taken out of their groups). Bones in neither stay as they are."""
     nb = 3 * (base.num_joints - 1)
     if groups is None:
-        return torch.eye(nb, dtype=torch.float64)
-    basis = torch.zeros(nb, len(groups), dtype=torch.float64)
+        return torch.eye(nb, dtype=torch.float64), torch.zeros(nb, dtype=torch.bool)
+    groups = {g: [n for n in js if n not in free] for g, js in groups.items()}
+    groups = {g: js for g, js in groups.items() if js}
+    basis = torch.zeros(nb, len(groups) + 3 * len(free), dtype=torch.float64)
     for g, names in enumerate(groups.values()):
         for n in names:
             k = base.index(n) - 1
             basis[3 * k : 3 * k + 3, g] = torch.as_tensor(base.offsets[k + 1])
-    return basis
+    for i, n in enumerate(free):
+        k = base.index(n) - 1
+        c = len(groups) + 3 * i
+        basis[3 * k : 3 * k + 3, c : c + 3] = torch.eye(3, dtype=torch.float64)
+    is_scale = torch.zeros(basis.shape[1], dtype=torch.bool)
+    is_scale[: len(groups)] = True
+    return basis, is_scale
 
 
 def _body_step(
@@ -182,8 +215,11 @@ def calibrate(
     joint_iter: int = 20,
     fit_bones: bool = True,
     groups: dict[str, tuple[str, ...]] | None = GROUPS,
+    free: tuple[str, ...] = (),
     sigma_offset: float = 0.01,
-    sigma_bone: float = 0.1,
+    sigma_scale: float = 0.1,
+    sigma_bone: float = 0.03,
+    prior_weight: float = 0.01,
     max_iter: int = 10,
 ) -> Calibration:
     """Calibrate the body and marker offsets on (N, M, 3) positions of `physical`'s labels
@@ -193,9 +229,13 @@ def calibrate(
     warm-up alternations; joint_iter: then joint Levenberg-Marquardt iterations. sigma_offset,
     sigma_bone: prior sd (metres, per coordinate) of the offsets around the set's guess and of
     the bones around `skeleton`'s. fit_bones=False keeps `skeleton` (a known body) and fits
-    the offsets only. groups: the body is one length scale per group of bones (default
-    `GROUPS`: few unknowns, symmetric), or every bone's offset vector (None; then sigma_bone is
-    in metres, else it is the scales' sd)."""
+    the offsets only. groups, free: the body's unknowns -- one length scale per group of
+    bones (sd sigma_scale), and the offset vectors of the `free` bones (sd sigma_bone,
+    metres); groups None: every bone's offset vector. The default: a length scale per
+    limb bone and per symmetric group of the rest (`GROUPS`), no free vectors. prior_weight:
+    the pose prior's weight here (41 markers pin the poses; a full-weight prior, fitted on
+    other people, pulls them towards its poses and the body absorbs the pull: on the
+    experiment's walks weight 1 left the limb bones ~6% off, 0.01 ~2%)."""
     from motionprior.gauss_newton import solve_frame
 
     if positions.ndim != 3 or positions.shape[1:] != (len(physical), 3):
@@ -205,7 +245,7 @@ def calibrate(
         raise ValueError("too few marker samples to calibrate on")
     N, M = positions.shape[:2]
     J = skeleton.num_joints
-    cfg = ReconConfig(**{**config.__dict__, "solver": "gn"})
+    cfg = ReconConfig(**{**config.__dict__, "solver": "gn", "prior_weight": prior_weight})
     off0 = physical.offsets
     joints = np.array([canonical.INDEX[m.joint] for m in physical.markers])
     rec = Reconstructor(featurizer, prior, physical.as_markerset(off0), skeleton, cfg)
@@ -216,14 +256,13 @@ def calibrate(
     weight = torch.as_tensor(seen, dtype=torch.float64)
     prior1 = rec.by_history[0][0] if rec.by_history else None
     history = torch.zeros(N, 0, dtype=torch.float64)
-    basis = body_basis(skeleton, groups)
+    basis, is_scale = body_basis(skeleton, groups, free if groups is not None else ())
     nb = basis.shape[1]
-    z0 = torch.as_tensor(skeleton.offsets[1:]).reshape(-1) if groups is None else torch.ones(nb)
-    z0 = z0.to(torch.float64)
-    mean = torch.cat([z0.to(torch.float64), torch.as_tensor(off0).reshape(-1)])
-    sd = torch.cat(
-        [torch.full((nb,), sigma_bone if fit_bones else 1e-7), torch.full((3 * M,), sigma_offset)]
-    ).to(torch.float64)
+    b0 = torch.as_tensor(skeleton.offsets[1:], dtype=torch.float64).reshape(-1)
+    z0 = torch.where(is_scale, 1.0, torch.linalg.lstsq(basis, b0[:, None]).solution[:, 0])
+    mean = torch.cat([z0, torch.as_tensor(off0).reshape(-1)])
+    sd_z = torch.where(is_scale, sigma_scale, sigma_bone) if fit_bones else torch.full((nb,), 1e-7)
+    sd = torch.cat([sd_z, torch.full((3 * M,), sigma_offset)]).to(torch.float64)
     x = mean.clone()
     fixed = torch.as_tensor(skeleton.offsets[1:]).reshape(-1) - basis @ z0  # bones in no group
 

@@ -10,9 +10,10 @@ body is the template, so these are other people), at 60 Hz, the first `--seconds
 
 * Synthetic take (labelled synthetic: the ground truth is needed): cmu41 skin markers on the
   clip's own (reference) body, at the marker set's offsets (2-8 cm off their joints, mid-
-  segment markers further) each moved by N(0, 1 cm) per axis (real placement differs from the
-  set's guess), 1.5 mm Gaussian noise per coordinate, 10% of samples missing in bursts of 12
-  frames; written Z up in mm by `write_c3d` and read back by `read_marker_file`.
+  segment markers further; `--placement-sd` moves each by N(0, sd) per axis, as real
+  placement differs from the set's guess), 1.5 mm Gaussian noise per coordinate, 10% of
+  samples missing in bursts of 12 frames; written Z up in mm by `write_c3d` and read back by
+  `read_marker_file`.
 * Calibrated: the template body scaled to the markers, then `calibrate` on the first 120
   frames (2 s), then the whole take reconstructed (streaming, recon=gn) on the 41 labels with
   the calibrated body and offsets; and again as virtual sparse6 derived from the clusters.
@@ -75,9 +76,10 @@ TEST = (
 )
 
 
-def errors(ref, local, root, skeleton, moving) -> tuple[float, float]:
+def errors(ref, local, root, skeleton, moving) -> tuple[float, float, np.ndarray]:
+    """(rotation error deg over the moving joints, position error cm, (J,) rotation errors)."""
     e = sequence_errors(ref, local, root, skeleton)
-    return float(e.rot_deg[:, moving].mean()), float(e.pos_cm.mean())
+    return float(e.rot_deg[:, moving].mean()), float(e.pos_cm.mean()), e.rot_deg.mean(0)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -86,6 +88,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--calibration-frames", type=int, default=120)
     ap.add_argument("--components", type=int, default=50)
+    ap.add_argument("--placement-sd", type=float, default=0.0, help="metres per axis")
+    ap.add_argument("--sigma-offset", type=float, default=0.01, help="calibration's offset sd")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     t_start = time.time()
@@ -100,7 +104,10 @@ def main(argv: list[str] | None = None) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         prior = build_prior("fa", n_components=args.components, latent_dim=5, seed=0).fit(X)
-    print(f"prior: fa K={args.components} d=5 on {X.shape[0]} windows of {len(train)} walks")
+    print(
+        f"prior: fa K={args.components} d=5 on {X.shape[0]} windows of {len(train)} walks; "
+        f"marker placement sd {100 * args.placement_sd:g} cm"
+    )
     cfg = ReconConfig(**yaml.safe_load((config_dir() / "recon" / "gn.yaml").read_text()))
     ps = load_physical_markerset("cmu41")
     full18, sparse6 = load_markerset("full18"), load_markerset("sparse6")
@@ -113,7 +120,7 @@ def main(argv: list[str] | None = None) -> None:
         T = ref.num_frames
         rng = np.random.default_rng(i)
         # -- the synthetic take: skin markers on the reference body, noisy, with gaps
-        true_off = ps.offsets + rng.normal(0, 0.01, ps.offsets.shape)
+        true_off = ps.offsets + rng.normal(0, args.placement_sd, ps.offsets.shape)
         pos, _ = synthesize_markers(ref, ps.as_markerset(true_off))
         pos += rng.normal(0, 0.0015, pos.shape)
         pos[burst_mask(T, len(ps), 0.1, 12, rng)] = np.nan
@@ -122,7 +129,10 @@ def main(argv: list[str] | None = None) -> None:
         # -- calibrated, no reference skeleton
         t0 = time.time()
         skel0, _ = template_skeleton(rec.positions, ps.as_markerset())
-        cal = calibrate(rec.positions[: args.calibration_frames], ps, feat, prior, skel0, cfg)
+        n = args.calibration_frames
+        cal = calibrate(
+            rec.positions[:n], ps, feat, prior, skel0, cfg, sigma_offset=args.sigma_offset
+        )
         t_cal = time.time() - t0
         r = Reconstructor(feat, prior, ps.as_markerset(cal.offsets), cal.skeleton, cfg)
         local, root, _, _ = reconstruct_frames(r, cal.skeleton, rec.positions, None, False)
@@ -133,7 +143,11 @@ def main(argv: list[str] | None = None) -> None:
             r, cal.skeleton, virt.positions, virt.rotations, False
         )
         virt_err = errors(ref, local, root, cal.skeleton, moving)
-        # -- baselines: exact joint markers, the reference skeleton
+        # -- baselines: the same skin markers with the true body and offsets (what calibration
+        # could reach at best), and exact joint markers, both on the reference skeleton
+        r = Reconstructor(feat, prior, ps.as_markerset(true_off), ref.skeleton, cfg)
+        local, root, _, _ = reconstruct_frames(r, ref.skeleton, rec.positions, None, False)
+        oracle = errors(ref, local, root, ref.skeleton, moving)
         base = {}
         for ms in (full18, sparse6):
             p, R = synthesize_markers(ref, ms)
@@ -147,6 +161,7 @@ def main(argv: list[str] | None = None) -> None:
             "frames": T,
             "phys": phys,
             "virt": virt_err,
+            "oracle": oracle,
             "full18": base["full18"],
             "sparse6": base["sparse6"],
             "bones_t": np.mean(list(e_t.values())),
@@ -160,7 +175,8 @@ def main(argv: list[str] | None = None) -> None:
         rows.append(row)
         print(
             f"{row['clip']:>18s} {T:4d} fr | cmu41 calibrated {phys[0]:5.2f} deg {phys[1]:5.2f} cm"
-            f" | virtual sparse6 {virt_err[0]:5.2f} deg {virt_err[1]:5.2f} cm | exact full18 "
+            f" | virtual sparse6 {virt_err[0]:5.2f} deg {virt_err[1]:5.2f} cm | cmu41 true body "
+            f"{oracle[0]:5.2f} deg {oracle[1]:5.2f} cm | exact full18 "
             f"{base['full18'][0]:5.2f} deg {base['full18'][1]:5.2f} cm, sparse6 "
             f"{base['sparse6'][0]:5.2f} deg {base['sparse6'][1]:5.2f} cm | bones: template "
             f"{100 * row['bones_t']:4.1f}% -> {100 * row['bones_c']:4.1f}%, limbs "
@@ -182,6 +198,10 @@ def main(argv: list[str] | None = None) -> None:
         f"{mean('virt', 1):.2f}"
     )
     print(
+        f"  cmu41 skin markers, true body and offsets:         {mean('oracle', 0):.2f} / "
+        f"{mean('oracle', 1):.2f}"
+    )
+    print(
         f"  exact full18 joint markers, reference skeleton:    {mean('full18', 0):.2f} / "
         f"{mean('full18', 1):.2f}"
     )
@@ -200,6 +220,14 @@ def main(argv: list[str] | None = None) -> None:
         "calibrated error per bone (mean over clips): "
         + ", ".join(f"{n} {100 * np.mean([r['per_bone'][n] for r in rows]):.1f}%" for n in names)
     )
+    per_joint = np.mean([r["phys"][2] for r in rows], axis=0)
+    print("cmu41 calibrated, rotation error per joint (deg): " + ", ".join(
+        f"{canonical.JOINTS[j]} {per_joint[j]:.1f}" for j in moving
+    ))  # fmt: skip
+    per_joint = np.mean([r["oracle"][2] for r in rows], axis=0)
+    print("cmu41 true body, rotation error per joint (deg): " + ", ".join(
+        f"{canonical.JOINTS[j]} {per_joint[j]:.1f}" for j in moving
+    ))  # fmt: skip
     print(f"({time.time() - t_start:.0f} s)")
 
 

@@ -482,6 +482,7 @@ def calibrate_physical(
                 ReconConfig(**recon),
                 rounds=int(cfg.calibration_rounds),
                 fit_bones=not prep.body_given,
+                prior_weight=float(cfg.calibration_prior_weight),
             )
         except ValueError as e:
             raise InputError(f"calibration: {e}") from None
