@@ -104,7 +104,8 @@ def main(argv: list[str] | None = None) -> int:
     pos, rot = pos[idx], rot[idx]
     miss = burst_mask(T, len(ms), 0.1, 12, np.random.default_rng(0))
     pos[miss], rot[miss] = np.nan, np.nan
-    rot = quaternions_to_rotations(rotations_to_quaternions(rot))  # what goes over the wire
+    # what the server decodes: the quaternions sent, as rotations (bit for bit)
+    sent_rot = quaternions_to_rotations(rotations_to_quaternions(rot))
 
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sink.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 23)
@@ -186,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg.update(max_iter=args.max_iter, first_max_iter=args.max_iter)
     skel = load_motion_file(cat.root / clip.path, "skeleton").canonical.skeleton
     rec = Reconstructor(feat, prior, ms, skel, ReconConfig(**cfg))
-    res = rec.reconstruct(sequences_from_markers([skel], [pos], [rot]))
+    res = rec.reconstruct(sequences_from_markers([skel], [pos], [sent_rot]))
     offline = out / "offline.bvh"
     local, root = res.local_rotations[0].numpy(), res.root_positions[0].numpy()
     save_bvh(Motion("live", FPS, skel, root, local), offline)
