@@ -1,11 +1,15 @@
-"""Write a marker recording (CSV or NPZ) from a catalog clip, as a capture system would give it.
+"""Write a marker recording (CSV, NPZ, C3D or TRC) from a catalog clip, as a capture system
+would give it.
 
     python examples/make_recording.py --clip <catalog key> --out take.csv
     python examples/make_recording.py --category walking --index 3 --fps 30 --seconds 4 \
         --dropout 0.2 --burst 12 --out take.npz
+    python examples/make_recording.py --clip <key> --markerset cmu41 --noise-cm 0.15 \
+        --dropout 0.1 --burst 12 --out take.c3d      # skin markers, Z up in mm (or .trc)
 
 The clip is loaded as the catalog gives it (retargeted to the canonical body, resampled to
---fps), its --markerset markers synthesised (positions only unless --orientations), and about
+--fps), its --markerset markers synthesised (positions only unless --orientations; a
+physical set's labels at the set's offsets, always positions only), and about
 --dropout of the samples removed (NaN) in bursts of --burst frames per marker
 (`motionprior.evaluation.corruption.burst_mask`). Hold the clip out of the prior you
 reconstruct it with: `motionprior-reconstruct markers=take.csv reference=<the clip's file>`
@@ -48,7 +52,13 @@ def make_recording(
     motion = catalog.load(clip, fps=fps)
     if seconds:
         motion = motion.slice(0, max(1, int(round(seconds * motion.fps))))
-    ms = load_markerset(markerset)
+    try:
+        ms = load_markerset(markerset)
+    except ValueError:  # a physical marker set (skin labels at the set's offsets)
+        from motionprior.physical_markers import load_physical_markerset
+
+        ms = load_physical_markerset(markerset).as_markerset()
+        orientations = False
     pos, rot = synthesize_markers(motion, ms)
     rng = np.random.default_rng(seed)
     if noise_cm:
@@ -79,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--noise-cm", type=float, default=0.0, help="position noise (std, cm)")
     ap.add_argument("--units", default="m", choices=["m", "cm", "mm"])
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", required=True, help="output .csv or .npz")
+    ap.add_argument("--out", required=True, help="output .csv, .npz, .c3d (Z up) or .trc")
     args = ap.parse_args(argv)
     try:
         cat = Catalog.read(args.data)
@@ -102,7 +112,17 @@ def main(argv: list[str] | None = None) -> int:
             noise_cm=args.noise_cm,
             seed=args.seed,
         )
-        path = write_recording(rec, args.out, units=args.units)
+        suffix = Path(args.out).suffix.lower()
+        if suffix == ".c3d":
+            from motionprior.io.c3d import write_c3d
+
+            path = write_c3d(rec, args.out, units="mm" if args.units == "m" else args.units)
+        elif suffix == ".trc":
+            from motionprior.io.trc import write_trc
+
+            path = write_trc(rec, args.out, units="mm" if args.units == "m" else args.units)
+        else:
+            path = write_recording(rec, args.out, units=args.units)
     except (KeyError, ValueError, FileNotFoundError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
         print(f"make_recording: error: {msg}", file=sys.stderr)
