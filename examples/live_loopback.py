@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -172,12 +173,14 @@ def main(argv: list[str] | None = None) -> int:
     lat = np.array([arrived[k] for k in sorted(arrived)][1:]) * 1e3
     print(
         f"sent {T} frames ({T / FPS:.0f} s at {FPS} Hz); pose bundles received {len(arrived)}, "
-        f"lost {T - len(arrived)}"
+        f"lost {T - len(arrived)}; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} "
+        "cores (other processes compete with the server for them)"
     )
     print(
         f"end-to-end (send -> pose received), warm frames: median {np.median(lat):.2f} ms, "
         f"p95 {np.percentile(lat, 95):.2f} ms, max {lat.max():.2f} ms; frame interval "
-        f"{1e3 / FPS:.2f} ms; over it: {(lat > 1e3 / FPS).mean() * 100:.1f}% of frames"
+        f"{1e3 / FPS:.2f} ms; over it: {(lat > 1e3 / FPS).mean() * 100:.1f}% of frames; "
+        f"kept up: {'yes' if np.percentile(lat, 95) < 1e3 / FPS else 'no'}"
     )
     # the offline reconstruction of the same samples, same solver and budget
     prior = load_prior(pt)

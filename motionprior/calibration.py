@@ -216,7 +216,7 @@ def calibrate(
     fit_bones: bool = True,
     groups: dict[str, tuple[str, ...]] | None = GROUPS,
     free: tuple[str, ...] = (),
-    sigma_offset: float = 0.01,
+    sigma_offset: float = 0.002,
     sigma_scale: float = 0.1,
     sigma_bone: float = 0.03,
     prior_weight: float = 0.01,
@@ -226,10 +226,13 @@ def calibrate(
     (metres, Y up, NaN missing), starting from `skeleton` (canonical) and the set's offsets.
 
     config: the solver settings (sigma_p, prior weight, ...; gn for the pose steps). rounds:
-    warm-up alternations; joint_iter: then joint Levenberg-Marquardt iterations. sigma_offset,
-    sigma_bone: prior sd (metres, per coordinate) of the offsets around the set's guess and of
-    the bones around `skeleton`'s. fit_bones=False keeps `skeleton` (a known body) and fits
-    the offsets only. groups, free: the body's unknowns -- one length scale per group of
+    warm-up alternations; joint_iter: then joint Levenberg-Marquardt iterations. sigma_offset:
+    prior sd (metres, per coordinate) of the offsets around the set's guess. It is tight on
+    purpose: a cluster of markers can turn about its joint while the joint turns back (the
+    markers do not see it), and only this prior holds the offsets' orientation; with 1 cm the
+    experiment's joint rotations came out worse (22 vs 14 deg; with the markers placed 1 cm
+    off the guess, 21 vs 16: docs/experiments/calibration.py --placement-sd 0.01).
+    fit_bones=False keeps `skeleton` (a known body) and fits the offsets only. groups, free: the body's unknowns -- one length scale per group of
     bones (sd sigma_scale), and the offset vectors of the `free` bones (sd sigma_bone,
     metres); groups None: every bone's offset vector. The default: a length scale per
     limb bone and per symmetric group of the rest (`GROUPS`), no free vectors. prior_weight:

@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--calibration-frames", type=int, default=120)
     ap.add_argument("--components", type=int, default=50)
     ap.add_argument("--placement-sd", type=float, default=0.0, help="metres per axis")
-    ap.add_argument("--sigma-offset", type=float, default=0.01, help="calibration's offset sd")
+    ap.add_argument("--sigma-offset", type=float, default=0.002, help="calibration's offset sd")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     t_start = time.time()
