@@ -3,14 +3,16 @@
 As production marker solvers do (calibrate proportions and marker offsets on a window of
 frames, then track): on N calibration frames of a physical-marker recording, minimise
 
-    sum_t [ sum_m w_tm |p_m(q_t; b, o) - c_tm|^2 / 2 sigma_p^2  -  log p(x(q_t)) ]     (poses)
-      + sum_k |b_k - b_k^0|^2 / 2 sigma_b^2  +  sum_m |o_m - o_m^0|^2 / 2 sigma_o^2    (body)
+    sum_t [ sum_m w_tm |p_m(q_t; z, o) - c_tm|^2 / 2 sigma_p^2  -  lambda log p(x(q_t)) ]
+      + |z - z^0|^2 / 2 sigma_z^2  +  sum_m |o_m - o_m^0|^2 / 2 sigma_o^2
 
-over the N poses q_t, every bone's offset vector b_k (the canonical skeleton's offset of
-joint k from its parent, so its length and direction; b^0: the initial body, the template
-scaled to the markers) and every marker's offset o_m in its joint's frame (o^0: the marker
-set's guess). The priors keep what the markers cannot see (a toe bone with no marker beyond
-the ankle, how the spine's length splits between its joints) at the initial body.
+over the N poses q_t, the body z and every marker's offset o_m in its joint's frame (o^0: the
+marker set's guess). By default z is one length scale per limb bone and per symmetric group
+of the other bones (`GROUPS`; directions stay the initial body's, i.e. the canonical T-pose
+axes, so joint rotations keep their meaning); `groups=None` makes z every bone's offset
+vector. The initial body is the template scaled to the markers; the priors keep at it what the
+markers cannot see (a toe bone with no marker beyond the ankle, how the spine's length splits
+between its joints). lambda (`prior_weight`, 0.01) keeps the pose prior from pulling the body.
 
 With the joint rotations fixed, a marker's position is linear in the body,
 p_tm = root_t + sum_{k on m's chain} G_t,parent(k) b_k + G_t,j(m) o_m, so
@@ -232,10 +234,11 @@ def calibrate(
     markers do not see it), and only this prior holds the offsets' orientation; with 1 cm the
     experiment's joint rotations came out worse (22 vs 14 deg; with the markers placed 1 cm
     off the guess, 21 vs 16: docs/experiments/calibration.py --placement-sd 0.01).
-    fit_bones=False keeps `skeleton` (a known body) and fits the offsets only. groups, free: the body's unknowns -- one length scale per group of
-    bones (sd sigma_scale), and the offset vectors of the `free` bones (sd sigma_bone,
-    metres); groups None: every bone's offset vector. The default: a length scale per
-    limb bone and per symmetric group of the rest (`GROUPS`), no free vectors. prior_weight:
+    fit_bones=False keeps `skeleton` (a known body) and fits the offsets only. groups, free:
+    the body's unknowns -- one length scale per group of bones (sd sigma_scale), and the offset
+    vectors of the `free` bones (sd sigma_bone, metres); groups None: every bone's offset
+    vector. The default: a length scale per limb bone and per symmetric group of the rest
+    (`GROUPS`), no free vectors. prior_weight:
     the pose prior's weight here (41 markers pin the poses; a full-weight prior, fitted on
     other people, pulls them towards its poses and the body absorbs the pull: on the
     experiment's walks weight 1 left the limb bones ~6% off, 0.01 ~2%)."""
