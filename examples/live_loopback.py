@@ -191,6 +191,11 @@ def main(argv: list[str] | None = None) -> int:
     skel = load_motion_file(cat.root / clip.path, "skeleton").canonical.skeleton
     rec = Reconstructor(feat, prior, ms, skel, ReconConfig(**cfg))
     res = rec.reconstruct(sequences_from_markers([skel], [pos], [sent_rot]))
+    sec = res.frame_seconds[1:] * 1e3
+    print(
+        f"offline solve of the same samples in this process (no network): median "
+        f"{np.median(sec):.2f} ms, p95 {np.percentile(sec, 95):.2f} ms per frame"
+    )
     offline = out / "offline.bvh"
     local, root = res.local_rotations[0].numpy(), res.root_positions[0].numpy()
     save_bvh(Motion("live", FPS, skel, root, local), offline)
