@@ -216,3 +216,23 @@ def test_unknown_labels_noted_missing_labels_refused():
         ps.match(short, "take.c3d")
     assert "take.c3d: lacks marker(s) ['LFHD']" in str(info.value)
     assert "\n" not in str(info.value)
+
+
+def test_c3d_negative_residual_is_a_gap(tmp_path):
+    import ezc3d
+
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = [100.0]
+    c["parameters"]["POINT"]["LABELS"]["value"] = ("A", "B")
+    pts = np.ones((4, 2, 3))
+    pts[:3] = 100.0
+    c["data"]["points"] = pts
+    residuals = np.array([[[0.5, -1.0, 0.5], [0.5, 0.5, 0.5]]])  # A invalid in frame 1
+    c["data"]["meta_points"] = {
+        "residuals": residuals,
+        "camera_masks": np.zeros((7, 2, 3), dtype=bool),
+    }
+    c.write(str(tmp_path / "res.c3d"))
+    rec = read_c3d(tmp_path / "res.c3d")
+    assert rec.missing().tolist() == [[False, False], [True, False], [False, False]]
+    np.testing.assert_allclose(rec.positions[0, 0], [0.1, 0.1, -0.1])
