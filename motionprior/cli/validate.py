@@ -203,8 +203,15 @@ def check_reconstruct_config(cfg: DictConfig) -> None:
     positive("fps", cfg.fps, allow_none=True)
     positive("video_seconds", cfg.video_seconds, allow_none=True)
     integer("threads", cfg.threads, allow_none=True)
-    if str(cfg.markers_up).lower() not in ("y", "z"):
-        raise ConfigError(f"markers_up must be y or z, got {cfg.markers_up!r}")
+    if cfg.markers_up is not None and str(cfg.markers_up).lower() not in ("y", "z"):
+        raise ConfigError(
+            f"markers_up must be y or z (or null: the file's own), got {cfg.markers_up!r}"
+        )
+    if cfg.get("markers_units") is not None and str(cfg.markers_units) not in ("m", "cm", "mm"):
+        raise ConfigError(f"markers_units must be m, cm or mm, got {cfg.markers_units!r}")
+    integer("calibration_frames", cfg.get("calibration_frames"), allow_none=True)
+    integer("calibration_rounds", cfg.get("calibration_rounds"), 0, allow_none=True)
+    non_negative("calibration_prior_weight", cfg.get("calibration_prior_weight") or 0.0)
     integer("train.limit", cfg.train.limit, allow_none=True)
 
 
