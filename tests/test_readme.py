@@ -1,7 +1,7 @@
 """README.md's commands, run in order in a temporary copy of the repository: every `bash` block
 line (with the README's own quick options for the CLIs it lists) and every `python` block, so
 the README cannot drift from the code. Not run, as the README says: `make` targets (each builds
-.venv first and runs long) and lines marked [network] or [server]."""
+.venv first and runs long) and lines marked [network], [server] or [long]."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ SCRIPTS = {
     "motionprior-plot-kd": "motionprior.cli.plot_kd",
     "motionprior-reconstruct": "motionprior.cli.reconstruct",
 }
-NOT_RUN = ("[network]", "[server]")
+NOT_RUN = ("[network]", "[server]", "[long]")
 
 
 def blocks(text: str) -> list[tuple[str, str]]:
