@@ -125,6 +125,13 @@ class Catalog:
         ]
         return Catalog(self.root, out[:limit] if limit else out)
 
+    def with_takes(self, keys: Iterable[str]) -> set[str]:
+        """`keys` and the keys of every other file of their takes (a CMU trial may stand in
+        two files): what holding those clips out must hold out."""
+        keys = set(keys)
+        takes = {c.take_id for c in self.clips if c.key in keys}
+        return keys | {c.key for c in self.clips if c.take_id in takes}
+
     def summary(self) -> str:
         """Clips, frames and seconds by category x skeleton, as a Markdown table."""
         agg: dict[tuple[str, str], list[float]] = collections.defaultdict(lambda: [0, 0, 0.0])

@@ -412,10 +412,8 @@ def training_clips(cfg: DictConfig, catalog: Catalog, held_out: set[str]) -> lis
     if cfg.data.db not in ("self", "whole"):
         raise InputError(f"data.db must be 'self' or 'whole', got {cfg.data.db!r}")
     pool = catalog if cfg.data.db == "whole" else catalog.select(category=cfg.data.category)
-    exclude = set(held_out) | {str(k) for k in cfg.train.exclude}
     # a held-out clip's whole take goes (the same CMU trial may stand in two files)
-    takes = {c.take_id for c in catalog.clips if c.key in exclude}
-    exclude |= {c.key for c in catalog.clips if c.take_id in takes}
+    exclude = catalog.with_takes(set(held_out) | {str(k) for k in cfg.train.exclude})
     sel = Catalog(catalog.root, pool.clips).select(
         skeleton=cfg.train.skeleton or None,
         exclude=exclude,
@@ -578,8 +576,7 @@ def run(cfg: DictConfig) -> dict:
     catalog = _read_catalog(cfg, required=not cfg.prior_file)
     prep = prepare_input(cfg, markerset, prior_fps, catalog, recording, physical)
     if catalog is not None and prep.held_out:  # a held-out clip's twins (same take) go too
-        takes = {c.take_id for c in catalog.clips if c.key in prep.held_out}
-        prep.held_out |= {c.key for c in catalog.clips if c.take_id in takes}
+        prep.held_out = catalog.with_takes(prep.held_out)
 
     # 2. the prior
     if cfg.prior_file:

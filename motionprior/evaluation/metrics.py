@@ -104,10 +104,11 @@ def jerk(positions: np.ndarray, fps: float, at_fps: float = JITTER_FPS) -> float
     t = np.arange(0.0, (T - 1) / fps + 1e-9, 1.0 / at_fps)
     if t.size < 4:
         return 0.0
-    src = np.arange(T) / fps
-    flat = positions.reshape(T, -1)
-    p = np.stack([np.interp(t, src, flat[:, i]) for i in range(flat.shape[1])], axis=1)
-    p = p.reshape(t.size, *positions.shape[1:])
+    # linear interpolation onto the new grid, every joint and axis at once
+    x = np.minimum(t * fps, T - 1)
+    i0 = np.minimum(np.floor(x).astype(int), T - 2)
+    w = (x - i0).reshape(-1, *([1] * (positions.ndim - 1)))
+    p = positions[i0] * (1 - w) + positions[i0 + 1] * w
     d3 = (p[3:] - 3 * p[2:-1] + 3 * p[1:-2] - p[:-3]) * at_fps**3
     return float(np.linalg.norm(d3, axis=-1).mean())
 
