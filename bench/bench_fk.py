@@ -10,9 +10,9 @@ import torch
 
 from bench.bench_priors import best_time
 from bench.common import row
-from motionprior.io import load_motion
-from motionprior.kinematics import ForwardKinematics
-from motionprior.paths import default_data_root
+from motionprior.data.io import load_motion
+from motionprior.data.paths import default_data_root
+from motionprior.ops.kinematics import ForwardKinematics
 
 CLIP = "cyun9601__CMU-MOCAP-Data/data/CMU/asfamc/subjects/01/01_01.amc"  # 2751 frames, 31 joints
 BATCH = 4096

@@ -14,11 +14,11 @@ import torch
 
 from bench.common import machine, row
 from bench.heldout import FRAMES, N_CLIPS, HeldOut, batched, held_out, pct, single_pass, size_args
-from motionprior import gauss_newton
+from motionprior.data.motion import Motion
 from motionprior.evaluation.metrics import sequence_errors
-from motionprior.motion import Motion
-from motionprior.optim import batched_lbfgs
-from motionprior.reconstruct import FrameEnergy, Reconstruction, Reconstructor
+from motionprior.recon.reconstructor import FrameEnergy, Reconstruction, Reconstructor
+from motionprior.recon.solvers import gauss_newton
+from motionprior.recon.solvers.lbfgs import batched_lbfgs
 
 SOLVERS = ("gn", "lbfgs")
 

@@ -34,11 +34,11 @@ import torch
 
 from bench.common import machine, row, timeit
 from bench.heldout import CACHE, conf
-from motionprior.catalog import Catalog
-from motionprior.dataset import load_canonical
+from motionprior.data.cache import load_canonical
+from motionprior.data.catalog import Catalog
+from motionprior.data.paths import default_data_root
 from motionprior.evaluation.prior_cache import training_windows
 from motionprior.features import PoseFeaturizer
-from motionprior.paths import default_data_root
 from motionprior.priors import ConvergenceWarning, build_prior
 
 REPO = Path(__file__).resolve().parents[1]

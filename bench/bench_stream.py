@@ -22,8 +22,8 @@ from bench.heldout import (
     single_pass,
     size_args,
 )
-from motionprior.reconstruct import Reconstructor
-from motionprior.stream import StreamingReconstructor
+from motionprior.recon.reconstructor import Reconstructor
+from motionprior.recon.stream import StreamingReconstructor
 
 
 def stream_pass(h: HeldOut, rec: Reconstructor) -> tuple[np.ndarray, np.ndarray, list]:

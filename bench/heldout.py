@@ -23,15 +23,15 @@ import numpy as np
 import torch
 import yaml
 
-from motionprior import canonical
-from motionprior.catalog import Catalog, Clip
-from motionprior.dataset import load_canonical
+from motionprior.data import canonical
+from motionprior.data.cache import load_canonical
+from motionprior.data.catalog import Catalog, Clip
+from motionprior.data.motion import Motion
+from motionprior.data.paths import config_dir, default_data_root
 from motionprior.evaluation.prior_cache import fit_or_load
 from motionprior.features import PoseFeaturizer
-from motionprior.markers import Markerset, load_markerset, synthesize_markers
-from motionprior.motion import Motion
-from motionprior.paths import config_dir, default_data_root
-from motionprior.reconstruct import (
+from motionprior.recon.markers import Markerset, load_markerset, synthesize_markers
+from motionprior.recon.reconstructor import (
     ReconConfig,
     Reconstruction,
     Reconstructor,

@@ -21,7 +21,7 @@ input: null             # a motion file (.bvh, .amc): markers synthesised from i
 asf: null               # the .asf of an .amc input (default: the catalog's, or the one beside it)
 rig_label: null         # conf/rig/<label>.yaml of the motion files (default: catalog's, or detected)
 fps: null               # rate of an input= motion (default: the prior's data rate)
-markers: null           # a marker recording: .csv, .npz (motionprior/recording.py), .c3d, .trc
+markers: null           # a marker recording: .csv, .npz (motionprior/data/io/recording.py), .c3d, .trc
 markers_up: null        # up axis of the recording's world, y or z (default: y for .csv/.npz/.trc;
                         # a .c3d's own POINT:X_SCREEN/Y_SCREEN, else z)
 markers_units: null     # units of a .c3d/.trc that does not say (default mm)

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from motionprior.motion import Motion
+from motionprior.data.motion import Motion
 from motionprior.viz import compare_positions, joint_positions, reference_vs_reconstruction
 from motionprior.viz.animate import render
 
@@ -34,9 +34,9 @@ MAX_GIF_BYTES = 2_000_000
 
 def demo_motions(data_root: Path | None) -> tuple[Motion, Motion, np.ndarray]:
     """(reference, perturbed copy, sparse6 markers (T, 6, 3)) from the catalog's CMU 02_01."""
-    from motionprior.catalog import Catalog
-    from motionprior.markers import load_markerset, synthesize_markers
-    from motionprior.paths import default_data_root
+    from motionprior.data.catalog import Catalog
+    from motionprior.data.paths import default_data_root
+    from motionprior.recon.markers import load_markerset, synthesize_markers
 
     cat = Catalog.read(data_root or default_data_root())
     clip = cat.select(skeleton="cmu-asf", category="walking").clips[0]
@@ -59,12 +59,12 @@ def reconstructed_motions(data_root: Path | None, seconds: float = 4.0):
     """(reference, sparse6 reconstruction, markers (T, 6, 3)) of the catalog's CMU 02_01 walk."""
     import yaml
 
-    from motionprior.catalog import Catalog
-    from motionprior.dataset import load_canonical
+    from motionprior.data.cache import load_canonical
+    from motionprior.data.catalog import Catalog
+    from motionprior.data.paths import config_dir, default_data_root
     from motionprior.evaluation.prior_cache import fit_or_load
-    from motionprior.markers import load_markerset, synthesize_markers
-    from motionprior.paths import config_dir, default_data_root
-    from motionprior.reconstruct import ReconConfig, Reconstructor, sequences_from_markers
+    from motionprior.recon.markers import load_markerset, synthesize_markers
+    from motionprior.recon.reconstructor import ReconConfig, Reconstructor, sequences_from_markers
 
     cat = Catalog.read(data_root or default_data_root())
     walking = cat.select(category="walking")
@@ -94,7 +94,7 @@ def reconstructed_motions(data_root: Path | None, seconds: float = 4.0):
 
 
 def file_motions(ref_path: str, rec_path: str, markers_path: str | None):
-    from motionprior.io import load_motion
+    from motionprior.data.io import load_motion
     from motionprior.viz.cli import load_markers
 
     ref, rec = load_motion(ref_path), load_motion(rec_path)

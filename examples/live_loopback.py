@@ -38,24 +38,24 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from motionprior.catalog import Catalog  # noqa: E402
 from motionprior.cli.reconstruct import load_motion_file  # noqa: E402
 from motionprior.cli.stream import POSE_ADDRESS, end_message, frame_message  # noqa: E402
-from motionprior.dataset import load_canonical  # noqa: E402
+from motionprior.data.cache import load_canonical  # noqa: E402
+from motionprior.data.catalog import Catalog  # noqa: E402
+from motionprior.data.io import save_bvh  # noqa: E402
+from motionprior.data.io.recording import quaternions_to_rotations, rotations_to_quaternions  # noqa: E402
+from motionprior.data.motion import Motion  # noqa: E402
+from motionprior.data.paths import config_dir  # noqa: E402
 from motionprior.evaluation.corruption import burst_mask  # noqa: E402
 from motionprior.evaluation.prior_cache import training_windows  # noqa: E402
 from motionprior.features import PoseFeaturizer  # noqa: E402
-from motionprior.io import save_bvh  # noqa: E402
-from motionprior.markers import load_markerset, synthesize_markers  # noqa: E402
-from motionprior.motion import Motion  # noqa: E402
-from motionprior.paths import config_dir  # noqa: E402
 from motionprior.priors import build_prior, load_prior  # noqa: E402
-from motionprior.reconstruct import (  # noqa: E402
+from motionprior.recon.markers import load_markerset, synthesize_markers  # noqa: E402
+from motionprior.recon.reconstructor import (  # noqa: E402
     ReconConfig,
     Reconstructor,
     sequences_from_markers,
 )
-from motionprior.recording import quaternions_to_rotations, rotations_to_quaternions  # noqa: E402
 
 FPS = 120
 HELD_OUT = "TMoCo__InverseKinematics/bvh/02_01"
@@ -199,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     offline = out / "offline.bvh"
     local, root = res.local_rotations[0].numpy(), res.root_positions[0].numpy()
     save_bvh(Motion("live", FPS, skel, root, local), offline)
-    from motionprior.io import read_bvh
+    from motionprior.data.io import read_bvh
 
     a, b = read_bvh(record), read_bvh(offline)
     d_rot = float(np.abs(a.local_rotations - b.local_rotations).max()) if a.num_frames == T else 1

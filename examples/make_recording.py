@@ -28,11 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from motionprior.catalog import Catalog, Clip
+from motionprior.data.catalog import Catalog, Clip
+from motionprior.data.io.recording import Recording, write_recording
+from motionprior.data.paths import default_data_root
 from motionprior.evaluation.corruption import burst_mask
-from motionprior.markers import load_markerset, synthesize_markers
-from motionprior.paths import default_data_root
-from motionprior.recording import Recording, write_recording
+from motionprior.recon.markers import load_markerset, synthesize_markers
 
 
 def find_clip(catalog: Catalog, key_or_path: str) -> Clip:
@@ -78,7 +78,7 @@ def make_recording(
     try:
         ms = load_markerset(markerset)
     except ValueError:  # a physical marker set (skin labels at the set's offsets)
-        from motionprior.physical_markers import load_physical_markerset
+        from motionprior.recon.physical_markers import load_physical_markerset
 
         ms = load_physical_markerset(markerset).as_markerset()
         orientations = False
@@ -139,11 +139,11 @@ def main(argv: list[str] | None = None) -> int:
         )
         suffix = Path(args.out).suffix.lower()
         if suffix == ".c3d":
-            from motionprior.io.c3d import write_c3d
+            from motionprior.data.io.c3d import write_c3d
 
             path = write_c3d(rec, args.out, units="mm" if args.units == "m" else args.units)
         elif suffix == ".trc":
-            from motionprior.io.trc import write_trc
+            from motionprior.data.io.trc import write_trc
 
             path = write_trc(rec, args.out, units="mm" if args.units == "m" else args.units)
         else:

@@ -41,13 +41,13 @@ from motionprior.cli.reconstruct import (
     load_saved_prior,
     read_markers,
 )
-from motionprior.markers import load_markerset
-from motionprior.motion import Motion
-from motionprior.paths import config_dir
-from motionprior.reconstruct import ReconConfig, Reconstructor
-from motionprior.recording import Recording, read_recording
-from motionprior.stream import StreamingReconstructor, latency_summary
-from motionprior.template import template_skeleton
+from motionprior.data.io.recording import Recording, read_recording
+from motionprior.data.motion import Motion
+from motionprior.data.paths import config_dir
+from motionprior.data.template import template_skeleton
+from motionprior.recon.markers import load_markerset
+from motionprior.recon.reconstructor import ReconConfig, Reconstructor
+from motionprior.recon.stream import StreamingReconstructor, latency_summary
 
 
 def markerset_for(names: list[str], name: str | None):
@@ -188,7 +188,7 @@ def _first(rec: Recording, seconds: float) -> tuple[np.ndarray, np.ndarray | Non
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("recording", help="a .csv or .npz marker recording (motionprior.recording)")
+    ap.add_argument("recording", help="a .csv or .npz marker recording (data/io/recording.py)")
     ap.add_argument("--prior", required=True, help="a saved prior.pt (featurizer.json beside it)")
     ap.add_argument("--markerset", help="default: the one with the recording's marker names")
     ap.add_argument("--skeleton", help="a motion file of the subject (default: template body)")
@@ -265,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
             f"overall {n['late']} late, {n['dropped']} dropped of {n['frames']}"
         )
     if args.out:
-        from motionprior.io import save_bvh
+        from motionprior.data.io import save_bvh
 
         save_bvh(Motion(Path(args.recording).stem, rec.fps, skeleton, r.root, r.local), args.out)
         print(f"wrote {args.out}")

@@ -16,9 +16,9 @@ import numpy as np
 import roma
 import torch
 
-from motionprior.motion import Motion
-from motionprior.rotations import heading_rotation, rotation_angle, split_heading
-from motionprior.skeleton import Skeleton
+from motionprior.data.motion import Motion
+from motionprior.data.skeleton import Skeleton
+from motionprior.ops.so3 import heading_rotation, rotation_angle, split_heading
 
 
 @dataclass

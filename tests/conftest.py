@@ -29,8 +29,8 @@ def data_dir() -> Path:
 def walks(data_dir, tmp_path_factory):
     """Four CMU ASF walks at 60 Hz: three train a small fa prior (K=8, d=4), the fourth is held
     out. Returns (PoseFeaturizer, prior, held-out Motion of 90 frames)."""
-    from motionprior.catalog import Catalog
-    from motionprior.dataset import load_canonical
+    from motionprior.data.cache import load_canonical
+    from motionprior.data.catalog import Catalog
     from motionprior.evaluation.prior_cache import training_windows
     from motionprior.features import PoseFeaturizer
     from motionprior.priors import ConvergenceWarning, build_prior

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from motionprior.io import load_motion
+from motionprior.data.io import load_motion
 
 ASF_DIR = "cyun9601__CMU-MOCAP-Data/data/CMU/asfamc/subjects"
 #: CMU ASF/AMC clips on one skeleton (subjects 02 and 03): 1246 frames, D = 130.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from motionprior.catalog import Catalog, Clip
+from motionprior.data.catalog import Catalog, Clip
 
 PAIR_01_01 = (
     "cyun9601__CMU-MOCAP-Data/data/CMU/asfamc/subjects/01/01_01.amc",

@@ -11,7 +11,15 @@ import pytest
 import torch
 import yaml
 
-from motionprior.calibration import (
+from motionprior.data.cache import load_canonical
+from motionprior.data.catalog import Catalog
+from motionprior.data.paths import config_dir
+from motionprior.data.template import template_skeleton
+from motionprior.evaluation.prior_cache import training_windows
+from motionprior.features import PoseFeaturizer
+from motionprior.ops.kinematics import ForwardKinematics
+from motionprior.priors import build_prior
+from motionprior.recon.calibration import (
     GROUPS,
     _body_jacobian,
     body_basis,
@@ -19,17 +27,9 @@ from motionprior.calibration import (
     calibrate,
     skeleton_with_bones,
 )
-from motionprior.catalog import Catalog
-from motionprior.dataset import load_canonical
-from motionprior.evaluation.prior_cache import training_windows
-from motionprior.features import PoseFeaturizer
-from motionprior.kinematics import ForwardKinematics
-from motionprior.markers import synthesize_markers
-from motionprior.paths import config_dir
-from motionprior.physical_markers import load_physical_markerset
-from motionprior.priors import build_prior
-from motionprior.reconstruct import ReconConfig
-from motionprior.template import template_skeleton
+from motionprior.recon.markers import synthesize_markers
+from motionprior.recon.physical_markers import load_physical_markerset
+from motionprior.recon.reconstructor import ReconConfig
 
 LIMBS = ("l_knee", "r_knee", "l_ankle", "r_ankle", "l_elbow", "r_elbow", "l_wrist", "r_wrist")
 #: thigh, shank, upper arm: pinned by markers on both ends (the forearm is not asserted: the

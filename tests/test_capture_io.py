@@ -10,19 +10,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from motionprior.catalog import Catalog
-from motionprior.dataset import load_canonical
-from motionprior.io import MotionFormatError
-from motionprior.io.c3d import lab_to_world, read_c3d, write_c3d
-from motionprior.io.marker_files import read_marker_file
-from motionprior.io.trc import read_trc, write_trc
-from motionprior.markers import load_markerset, synthesize_markers
-from motionprior.physical_markers import (
+from motionprior.data.cache import load_canonical
+from motionprior.data.catalog import Catalog
+from motionprior.data.io import MotionFormatError
+from motionprior.data.io.c3d import lab_to_world, read_c3d, write_c3d
+from motionprior.data.io.marker_files import read_marker_file
+from motionprior.data.io.recording import Recording
+from motionprior.data.io.trc import read_trc, write_trc
+from motionprior.recon.markers import load_markerset, synthesize_markers
+from motionprior.recon.physical_markers import (
     load_physical_markerset,
     physical_markerset_from_dict,
     rigid_fit,
 )
-from motionprior.recording import Recording
 
 # OpenSim's layout (as its examples and OpenCap write it): tabs, a blank line after the X/Y/Z
 # row, an empty cell for a gap; Units mm; Y up

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from motionprior.catalog import Catalog, has_tpose_first_frame
 from motionprior.cli.data import main as data_main
-from motionprior.io import load_motion
+from motionprior.data.catalog import Catalog, has_tpose_first_frame
+from motionprior.data.io import load_motion
 
 
 def test_catalog_matches_provenance_totals(data_dir):

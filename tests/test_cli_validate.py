@@ -20,7 +20,7 @@ from motionprior.cli.validate import (
     check_reconstruct_config,
     guard,
 )
-from motionprior.paths import config_dir
+from motionprior.data.paths import config_dir
 
 REPO = Path(__file__).resolve().parents[1]
 WALK = "TMoCo__InverseKinematics/bvh/02_01.bvh"

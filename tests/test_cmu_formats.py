@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from motionprior.catalog import has_tpose_first_frame
-from motionprior.io import load_motion
-from motionprior.kinematics import ForwardKinematics
-from motionprior.retarget import to_canonical
-from motionprior.rotations import rotation_angle
+from motionprior.data.catalog import has_tpose_first_frame
+from motionprior.data.io import load_motion
+from motionprior.data.retarget import to_canonical
+from motionprior.ops.kinematics import ForwardKinematics
+from motionprior.ops.so3 import rotation_angle
 from tests.samples import PAIR_01_01, PAIR_02_01
 
 # children of the two ASF bones (thorax, hand) that cgspeed's BVH conversion gives zero length

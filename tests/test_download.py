@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from motionprior import download
-from motionprior.io import load_motion
+from motionprior.data import download
+from motionprior.data.io import load_motion
 
 SUBJECTS_REL = Path("cyun9601__CMU-MOCAP-Data/data/CMU/asfamc/subjects")
 _PATH_RE = re.compile(r"^/subjects/(\d{2,3}/\d{2,3}(?:_\d{2})?\.(?:asf|amc))$")

@@ -17,10 +17,10 @@ from omegaconf import OmegaConf
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 import motionprior.cli.evaluate  # noqa: F401  (registers the config resolvers)
-from motionprior import canonical
+from motionprior.data import canonical
+from motionprior.data.paths import config_dir
 from motionprior.evaluation.job import run_job
 from motionprior.evaluation.tables import collect, tables
-from motionprior.paths import config_dir
 
 TINY = [
     "data=golf",

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from motionprior import canonical
-from motionprior.catalog import Catalog
+from motionprior.data import canonical
+from motionprior.data.catalog import Catalog
 from motionprior.features import PoseFeaturizer, windows
 
 

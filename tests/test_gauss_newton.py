@@ -1,5 +1,5 @@
-"""The structured per-frame solver (motionprior.gauss_newton, `recon=gn`): its Jacobians against
-autograd, its energy against FrameEnergy, and its reconstructions of a held-out real walk
+"""The structured per-frame solver (recon/solvers/gauss_newton.py, `recon=gn`): its Jacobians
+against autograd, its energy against FrameEnergy, and its reconstructions of a held-out real walk
 against L-BFGS (`recon=lbfgs`): accuracy, energies and robustness (speed: bench/bench_gn.py)."""
 
 from __future__ import annotations
@@ -12,14 +12,19 @@ import roma
 import torch
 import yaml
 
-from motionprior import gauss_newton as gn
-from motionprior.energy import right_jacobian
+from motionprior.data.paths import config_dir
 from motionprior.evaluation.metrics import sequence_errors
-from motionprior.markers import load_markerset, synthesize_markers
-from motionprior.optim import batched_lbfgs
-from motionprior.paths import config_dir
 from motionprior.priors import FactorAnalyzerPrior
-from motionprior.reconstruct import FrameEnergy, ReconConfig, Reconstructor, sequences_from_markers
+from motionprior.recon.energy import right_jacobian
+from motionprior.recon.markers import load_markerset, synthesize_markers
+from motionprior.recon.reconstructor import (
+    FrameEnergy,
+    ReconConfig,
+    Reconstructor,
+    sequences_from_markers,
+)
+from motionprior.recon.solvers import gauss_newton as gn
+from motionprior.recon.solvers.lbfgs import batched_lbfgs
 
 F64 = torch.float64
 
@@ -125,7 +130,7 @@ def test_tilt_jacobian_matches_autograd(walks):
     ref = per_row_jacobian(lambda t: gn.tilt_jacobian(roma.rotvec_to_rotmat(t), root)[0], theta)
     assert torch.allclose(jac, ref, atol=1e-10)
     # the same tilt as the pose vectors the prior is fit on
-    from motionprior.energy import pose_vector
+    from motionprior.recon.energy import pose_vector
 
     assert torch.allclose(tilt, pose_vector(q, root)[:, :3], atol=1e-12)
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from motionprior.catalog import Catalog
-from motionprior.io import load_motion, save_bvh
-from motionprior.kinematics import ForwardKinematics
+from motionprior.data.catalog import Catalog
+from motionprior.data.io import load_motion, save_bvh
+from motionprior.ops.kinematics import ForwardKinematics
 from tests.samples import SMALL_AMC, SMALL_BVH, one_per_rig
 
 

@@ -9,7 +9,7 @@ import shutil
 import numpy as np
 import pytest
 
-from motionprior.io import MotionFormatError, load_motion
+from motionprior.data.io import MotionFormatError, load_motion
 from tests.samples import SMALL_AMC, SMALL_BVH
 
 

@@ -7,8 +7,8 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from motionprior.io import load_motion
-from motionprior.kinematics import ForwardKinematics
+from motionprior.data.io import load_motion
+from motionprior.ops.kinematics import ForwardKinematics
 from tests.samples import SMALL_BVH, one_per_rig
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])

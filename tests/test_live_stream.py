@@ -13,7 +13,6 @@ import pytest
 import yaml
 from pythonosc.osc_bundle import OscBundle
 
-from motionprior.catalog import Catalog
 from motionprior.cli.stream import (
     LiveServer,
     end_message,
@@ -21,18 +20,19 @@ from motionprior.cli.stream import (
     main,
     record_bvh,
 )
-from motionprior.dataset import load_canonical
+from motionprior.data.cache import load_canonical
+from motionprior.data.catalog import Catalog
+from motionprior.data.io import read_bvh, save_bvh
+from motionprior.data.io.recording import quaternions_to_rotations, rotations_to_quaternions
+from motionprior.data.motion import Motion
+from motionprior.data.paths import config_dir
 from motionprior.evaluation.corruption import burst_mask
 from motionprior.evaluation.prior_cache import training_windows
 from motionprior.features import PoseFeaturizer
-from motionprior.io import read_bvh, save_bvh
-from motionprior.markers import load_markerset, synthesize_markers
-from motionprior.motion import Motion
-from motionprior.paths import config_dir
 from motionprior.priors import build_prior
-from motionprior.reconstruct import ReconConfig, Reconstructor, sequences_from_markers
-from motionprior.recording import quaternions_to_rotations, rotations_to_quaternions
-from motionprior.stream import StreamingReconstructor
+from motionprior.recon.markers import load_markerset, synthesize_markers
+from motionprior.recon.reconstructor import ReconConfig, Reconstructor, sequences_from_markers
+from motionprior.recon.stream import StreamingReconstructor
 
 FPS = 60
 FRAMES = 150  # 2.5 s

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from motionprior.catalog import Catalog
-from motionprior.kinematics import ForwardKinematics
-from motionprior.markers import load_markerset, markerset_from_dict, synthesize_markers
-from motionprior.rigs import load_rig
+from motionprior.data.catalog import Catalog
+from motionprior.data.rigs import load_rig
+from motionprior.ops.kinematics import ForwardKinematics
+from motionprior.recon.markers import load_markerset, markerset_from_dict, synthesize_markers
 
 
 def test_markersets_by_body_part():

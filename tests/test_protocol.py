@@ -10,8 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from motionprior import canonical
-from motionprior.catalog import Catalog
+from motionprior.data import canonical
+from motionprior.data.catalog import Catalog
 from motionprior.evaluation.metrics import jerk, sequence_errors
 from motionprior.evaluation.protocol import (
     PAPER_CATEGORIES,
@@ -171,8 +171,8 @@ TINY = [
 def _job(overrides: list[str], tmp_path, name: str) -> dict:
     from hydra import compose, initialize_config_dir
 
+    from motionprior.data.paths import config_dir
     from motionprior.evaluation.job import run_job
-    from motionprior.paths import config_dir
 
     with initialize_config_dir(str(config_dir()), version_base="1.3"):
         cfg = compose("config", overrides=[*TINY, *overrides, f"paths.runs={tmp_path}"])
@@ -227,7 +227,7 @@ def test_reconstructing_a_catalog_clip_holds_out_its_whole_take(catalog, tmp_pat
     from hydra import compose, initialize_config_dir
 
     from motionprior.cli.reconstruct import training_clips
-    from motionprior.paths import config_dir
+    from motionprior.data.paths import config_dir
 
     amc = next(c for c in catalog.clips if c.take_id == "cmu:02_01" and c.path.endswith(".amc"))
     with initialize_config_dir(str(config_dir()), version_base="1.3"):

@@ -8,10 +8,15 @@ import roma
 import torch
 
 from motionprior.evaluation.metrics import sequence_errors
-from motionprior.markers import load_markerset, synthesize_markers
-from motionprior.optim import batched_lbfgs, lbfgs_each
 from motionprior.priors import build_prior
-from motionprior.reconstruct import FrameEnergy, ReconConfig, Reconstructor, sequences_from_markers
+from motionprior.recon.markers import load_markerset, synthesize_markers
+from motionprior.recon.reconstructor import (
+    FrameEnergy,
+    ReconConfig,
+    Reconstructor,
+    sequences_from_markers,
+)
+from motionprior.recon.solvers.lbfgs import batched_lbfgs, lbfgs_each
 
 
 def frame_problem(walks, markerset: str, B: int = 3):

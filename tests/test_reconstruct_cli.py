@@ -16,12 +16,12 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from motionprior.cli.reconstruct import run
-from motionprior.io import load_motion
-from motionprior.markers import load_markerset
-from motionprior.paths import config_dir
-from motionprior.recording import Recording, read_recording, write_recording
-from motionprior.retarget import build_tpose, to_canonical
-from motionprior.rigs import load_rig
+from motionprior.data.io import load_motion
+from motionprior.data.io.recording import Recording, read_recording, write_recording
+from motionprior.data.paths import config_dir
+from motionprior.data.retarget import build_tpose, to_canonical
+from motionprior.data.rigs import load_rig
+from motionprior.recon.markers import load_markerset
 from motionprior.viz import joint_positions
 
 REPO = Path(__file__).resolve().parents[1]
@@ -239,8 +239,8 @@ def test_recording_without_reference_uses_a_scaled_template(data_dir, runs, tmp_
 
 
 def _synthetic_markers(data_dir: Path):
-    from motionprior.catalog import Catalog
-    from motionprior.markers import synthesize_markers
+    from motionprior.data.catalog import Catalog
+    from motionprior.recon.markers import synthesize_markers
 
     cat = Catalog.read(data_dir)
     clip = next(c for c in cat.clips if c.key == HELD_OUT)

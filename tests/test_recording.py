@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-import motionprior.recording as recording
-from motionprior.recording import Recording, read_recording, write_recording
+import motionprior.data.io.recording as recording
+from motionprior.data.io.recording import Recording, read_recording, write_recording
 
 NAMES = ["head", "pelvis", "l_wrist", "r_wrist"]
 

@@ -9,21 +9,21 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from motionprior import canonical
-from motionprior.catalog import Catalog
-from motionprior.io import load_motion
-from motionprior.kinematics import ForwardKinematics
-from motionprior.motion import Motion
-from motionprior.retarget import (
+from motionprior.data import canonical
+from motionprior.data.catalog import Catalog
+from motionprior.data.io import load_motion
+from motionprior.data.motion import Motion
+from motionprior.data.retarget import (
     build_tpose,
     calibrate_twist,
     from_canonical,
     hinge_axes,
     to_canonical,
 )
-from motionprior.rigs import detect_rig, load_rig
-from motionprior.rotations import rotation_angle
-from motionprior.skeleton import Skeleton
+from motionprior.data.rigs import detect_rig, load_rig
+from motionprior.data.skeleton import Skeleton
+from motionprior.ops.kinematics import ForwardKinematics
+from motionprior.ops.so3 import rotation_angle
 from tests.samples import SMALL_BVH, one_per_rig
 
 

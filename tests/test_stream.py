@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 import torch
 
-from motionprior.catalog import Catalog
-from motionprior.dataset import load_canonical
+from motionprior.data.cache import load_canonical
+from motionprior.data.catalog import Catalog
 from motionprior.evaluation.corruption import burst_mask
 from motionprior.evaluation.prior_cache import training_windows
 from motionprior.features import PoseFeaturizer
-from motionprior.markers import load_markerset, synthesize_markers
 from motionprior.priors import build_prior
-from motionprior.reconstruct import ReconConfig, Reconstructor, sequences_from_markers
-from motionprior.stream import StreamFrame, StreamingReconstructor, latency_summary
+from motionprior.recon.markers import load_markerset, synthesize_markers
+from motionprior.recon.reconstructor import ReconConfig, Reconstructor, sequences_from_markers
+from motionprior.recon.stream import StreamFrame, StreamingReconstructor, latency_summary
 
 FPS = 30
 FRAMES = 30

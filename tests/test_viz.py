@@ -14,9 +14,9 @@ import pytest
 from matplotlib.colors import to_rgb
 from scipy.spatial.transform import Rotation
 
-from motionprior.catalog import Catalog
-from motionprior.io import save_bvh
-from motionprior.markers import load_markerset, synthesize_markers
+from motionprior.data.catalog import Catalog
+from motionprior.data.io import save_bvh
+from motionprior.recon.markers import load_markerset, synthesize_markers
 from motionprior.viz import (
     animate,
     compare_positions,

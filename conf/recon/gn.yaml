@@ -1,5 +1,5 @@
 # @package recon
-# MAP reconstruction (paper sec. 4.2) with the structured solver of motionprior/gauss_newton.py:
+# MAP reconstruction (paper sec. 4.2) with the structured solver of motionprior/recon/solvers/gauss_newton.py:
 # per frame, batched Levenberg-Marquardt on E_lik(markers) + E_prior(window) -- analytic marker
 # Jacobians (plus the positions' exact second-order term), the prior as responsibility-weighted
 # Gaussian least squares, steps accepted on the true energy -- warm-started from the previous

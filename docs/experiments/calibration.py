@@ -43,24 +43,24 @@ import yaml
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
-from motionprior import canonical  # noqa: E402
-from motionprior.calibration import bone_length_errors, calibrate  # noqa: E402
-from motionprior.catalog import Catalog  # noqa: E402
 from motionprior.cli.reconstruct import reconstruct_frames  # noqa: E402
-from motionprior.dataset import load_canonical  # noqa: E402
+from motionprior.data import canonical  # noqa: E402
+from motionprior.data.cache import load_canonical  # noqa: E402
+from motionprior.data.catalog import Catalog  # noqa: E402
+from motionprior.data.io.c3d import write_c3d  # noqa: E402
+from motionprior.data.io.marker_files import read_marker_file  # noqa: E402
+from motionprior.data.io.recording import Recording  # noqa: E402
+from motionprior.data.paths import config_dir  # noqa: E402
+from motionprior.data.template import template_skeleton  # noqa: E402
 from motionprior.evaluation.corruption import burst_mask  # noqa: E402
 from motionprior.evaluation.metrics import sequence_errors  # noqa: E402
 from motionprior.evaluation.prior_cache import training_windows  # noqa: E402
 from motionprior.features import PoseFeaturizer  # noqa: E402
-from motionprior.io.c3d import write_c3d  # noqa: E402
-from motionprior.io.marker_files import read_marker_file  # noqa: E402
-from motionprior.markers import load_markerset, synthesize_markers  # noqa: E402
-from motionprior.paths import config_dir  # noqa: E402
-from motionprior.physical_markers import load_physical_markerset  # noqa: E402
 from motionprior.priors import build_prior  # noqa: E402
-from motionprior.reconstruct import ReconConfig, Reconstructor  # noqa: E402
-from motionprior.recording import Recording  # noqa: E402
-from motionprior.template import template_skeleton  # noqa: E402
+from motionprior.recon.calibration import bone_length_errors, calibrate  # noqa: E402
+from motionprior.recon.markers import load_markerset, synthesize_markers  # noqa: E402
+from motionprior.recon.physical_markers import load_physical_markerset  # noqa: E402
+from motionprior.recon.reconstructor import ReconConfig, Reconstructor  # noqa: E402
 
 FPS = 60
 LIMBS = ("l_knee", "r_knee", "l_ankle", "r_ankle", "l_elbow", "r_elbow", "l_wrist", "r_wrist")

@@ -15,8 +15,8 @@ import json
 import sys
 from pathlib import Path
 
-from motionprior.catalog import Catalog
-from motionprior.paths import default_data_root
+from motionprior.data.catalog import Catalog
+from motionprior.data.paths import default_data_root
 
 
 def check(sweep: Path, take_of: dict[str, str]) -> list[str]:

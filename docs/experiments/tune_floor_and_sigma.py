@@ -26,16 +26,16 @@ import numpy as np
 import torch
 import yaml
 
-from motionprior import canonical
-from motionprior.catalog import Catalog
-from motionprior.dataset import load_canonical
+from motionprior.data import canonical
+from motionprior.data.cache import load_canonical
+from motionprior.data.catalog import Catalog
+from motionprior.data.paths import config_dir, default_data_root
 from motionprior.evaluation.metrics import sequence_errors
 from motionprior.evaluation.prior_cache import fit_or_load
 from motionprior.evaluation.protocol import test_clips
 from motionprior.features import PoseFeaturizer
-from motionprior.markers import load_markerset, synthesize_markers
-from motionprior.paths import config_dir, default_data_root
-from motionprior.reconstruct import ReconConfig, Reconstructor, sequences_from_markers
+from motionprior.recon.markers import load_markerset, synthesize_markers
+from motionprior.recon.reconstructor import ReconConfig, Reconstructor, sequences_from_markers
 
 PRIORS = ("fa", "ppca", "ksubspaces", "isotropic")
 FLOORS = (1e-4, 1e-3, 1e-2)

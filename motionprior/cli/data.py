@@ -13,12 +13,12 @@ import sys
 
 import yaml
 
-from motionprior import download
-from motionprior.paths import default_data_root
+from motionprior.data import download
+from motionprior.data.paths import default_data_root
 
 
 def _info(args: argparse.Namespace) -> int:
-    from motionprior.catalog import Catalog
+    from motionprior.data.catalog import Catalog
 
     cat = Catalog.read(args.root, args.catalog).select(
         category=args.category, skeleton=args.skeleton
@@ -29,8 +29,8 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _rest_pose(args: argparse.Namespace) -> int:
-    from motionprior.io import load_motion
-    from motionprior.rigs import rest_pose_from_frame
+    from motionprior.data.io import load_motion
+    from motionprior.data.rigs import rest_pose_from_frame
 
     m = load_motion(args.file)
     if not 0 <= args.frame < m.num_frames:
@@ -43,9 +43,9 @@ def _rest_pose(args: argparse.Namespace) -> int:
 
 
 def _calibrate(args: argparse.Namespace) -> int:
-    from motionprior.catalog import Catalog
-    from motionprior.retarget import calibrate_twist
-    from motionprior.rigs import load_rig
+    from motionprior.data.catalog import Catalog
+    from motionprior.data.retarget import calibrate_twist
+    from motionprior.data.rigs import load_rig
 
     cat = Catalog.read(args.root, args.catalog)
     rigs = args.rig.split(",")

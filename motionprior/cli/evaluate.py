@@ -27,7 +27,7 @@ from motionprior.cli.validate import (
     guard,
     hydra_run_dir,
 )
-from motionprior.paths import config_dir
+from motionprior.data.paths import config_dir
 
 PROG = "motionprior-eval"
 
@@ -49,7 +49,7 @@ OmegaConf.register_new_resolver("or_default", lambda v, d: v or d, replace=True)
 def check_folds(cfg: DictConfig) -> list:
     """The job's folds (protocol.Split), from the catalog alone (no motion is loaded):
     ConfigError if the category has no clips or a fold would leave no training clips."""
-    from motionprior.catalog import Catalog
+    from motionprior.data.catalog import Catalog
     from motionprior.evaluation.job import job_splits
     from motionprior.evaluation.protocol import TooFewTrainingTakes
 

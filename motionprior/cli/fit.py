@@ -17,7 +17,7 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from motionprior.cli.validate import ConfigError, check_fit_config, checked, guard, hydra_run_dir
-from motionprior.paths import config_dir
+from motionprior.data.paths import config_dir
 
 PROG = "motionprior-fit"
 
@@ -33,8 +33,8 @@ def fit(cfg: DictConfig) -> Path:
     """Fit and save the prior of `cfg` (conf/fit.yaml, already checked); returns its folder."""
     from torch.utils.tensorboard import SummaryWriter
 
-    from motionprior.catalog import Catalog
-    from motionprior.dataset import load_canonical
+    from motionprior.data.cache import load_canonical
+    from motionprior.data.catalog import Catalog
     from motionprior.evaluation.prior_cache import training_windows
     from motionprior.features import PoseFeaturizer
     from motionprior.priors import build_prior

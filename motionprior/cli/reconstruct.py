@@ -8,7 +8,7 @@
 
 Input: a motion file (`input=`: retargeted to the canonical body, its markers synthesised with
 the markerset, optionally corrupted, and the result scored against it), or a marker recording
-(`markers=`, see `motionprior.recording`; its marker names must be the markerset's), scored
+(`markers=`, see `motionprior.data.io.recording`; its marker names must be the markerset's), scored
 when `reference=` gives the take as a motion file. The subject's bone lengths come from
 `skeleton=`, else the input's or reference's body, else a template body scaled to the markers.
 
@@ -42,19 +42,19 @@ from motionprior.cli.validate import (
     guard,
     hydra_run_dir,
 )
-from motionprior.paths import config_dir
+from motionprior.data.paths import config_dir
 
 if TYPE_CHECKING:
-    from motionprior.catalog import Catalog, Clip
+    from motionprior.data.catalog import Catalog, Clip
+    from motionprior.data.io.recording import Recording
+    from motionprior.data.motion import Motion
+    from motionprior.data.retarget import TPose
+    from motionprior.data.skeleton import Skeleton
     from motionprior.features import PoseFeaturizer
-    from motionprior.markers import Markerset
-    from motionprior.motion import Motion
-    from motionprior.physical_markers import PhysicalMarkerset
     from motionprior.priors import MixturePrior
-    from motionprior.reconstruct import Reconstructor
-    from motionprior.recording import Recording
-    from motionprior.retarget import TPose
-    from motionprior.skeleton import Skeleton
+    from motionprior.recon.markers import Markerset
+    from motionprior.recon.physical_markers import PhysicalMarkerset
+    from motionprior.recon.reconstructor import Reconstructor
 
 PROG = "motionprior-reconstruct"
 
@@ -104,7 +104,7 @@ def _existing(path: str, what: str) -> Path:
 
 
 def _read_catalog(cfg: DictConfig, required: bool) -> Catalog | None:
-    from motionprior.catalog import Catalog
+    from motionprior.data.catalog import Catalog
 
     try:
         return Catalog.read(cfg.data.root, cfg.data.catalog)
@@ -141,10 +141,10 @@ def load_motion_file(
     detected from the joint names). asf: the .asf of an .amc (default: the catalog's, or the
     one beside it). Every failure is an InputError naming `what` and the file.
     """
-    from motionprior.catalog import has_tpose_first_frame
-    from motionprior.io import MotionFormatError, load_motion
-    from motionprior.retarget import build_tpose, to_canonical
-    from motionprior.rigs import detect_rig, load_rig
+    from motionprior.data.catalog import has_tpose_first_frame
+    from motionprior.data.io import MotionFormatError, load_motion
+    from motionprior.data.retarget import build_tpose, to_canonical
+    from motionprior.data.rigs import detect_rig, load_rig
 
     path = _existing(str(path), what)
     clip = _clip_of(catalog, path)
@@ -182,7 +182,7 @@ def load_recording(
     """A marker recording of any type (.csv, .npz, .c3d, .trc: `io.marker_files`), its errors
     as InputError. units / up: how to read a C3D/TRC that does not say (None: its format's
     default)."""
-    from motionprior.io.marker_files import read_marker_file
+    from motionprior.data.io.marker_files import read_marker_file
 
     path = _existing(str(path), "markers")
     try:
@@ -198,7 +198,7 @@ def _in_world_frame(path: str | os.PathLike) -> bool:
 
 def _rotate_up(rec: Recording, up: str | None) -> Recording:
     """A .csv/.npz recording's world turned Y up (`up` y, z, or None for y)."""
-    from motionprior.recording import Recording
+    from motionprior.data.io.recording import Recording
 
     u = "y" if up is None else str(up).lower()
     if u == "z":
@@ -235,7 +235,7 @@ def read_markers(
 
 def _markerset_hint(names: list[str]) -> str:
     """Which markerset of conf/markerset/ has exactly these marker names, as advice."""
-    from motionprior.markers import load_markerset
+    from motionprior.recon.markers import load_markerset
 
     for path in sorted((config_dir() / "markerset").glob("*.yaml")):
         try:
@@ -259,7 +259,7 @@ def prepare_input(
     is its labels (`PhysicalMarkerset.as_markerset`): a recording is matched to its labels
     (others ignored with a note) and an input= motion gives skin markers (positions)."""
     from motionprior.evaluation.corruption import corrupt_markers
-    from motionprior.markers import synthesize_markers
+    from motionprior.recon.markers import synthesize_markers
 
     if bool(cfg.input) == bool(cfg.markers):
         raise InputError(
@@ -356,7 +356,7 @@ def prepare_input(
     elif prep.reference is not None and physical is None:  # (a physical set calibrates it)
         prep.skeleton = prep.reference.skeleton
     else:
-        from motionprior.template import template_skeleton
+        from motionprior.data.template import template_skeleton
 
         prep.skeleton, scale = template_skeleton(pos, markerset)
         if physical is None or not cfg.calibration_frames:
@@ -407,7 +407,7 @@ def load_saved_prior(
 
 def training_clips(cfg: DictConfig, catalog: Catalog, held_out: set[str]) -> list[Clip]:
     """The clips a catalog prior is fitted on: the selection minus held-out clips."""
-    from motionprior.catalog import Catalog
+    from motionprior.data.catalog import Catalog
 
     if cfg.data.db not in ("self", "whole"):
         raise InputError(f"data.db must be 'self' or 'whole', got {cfg.data.db!r}")
@@ -441,7 +441,7 @@ def reconstruct_frames(
     frame: local rotations (T, J, 3, 3), root (T, 3), iterations (T,), latency (T,) seconds."""
     from tqdm.auto import tqdm
 
-    from motionprior.stream import StreamingReconstructor
+    from motionprior.recon.stream import StreamingReconstructor
 
     stream = StreamingReconstructor(reconstructor, skeleton)
     T = positions.shape[0]
@@ -471,10 +471,10 @@ def calibrate_physical(
     skeleton= gave them, and the marker offsets), set prep.skeleton, and return the markerset
     the take is solved with: the labels with their calibrated offsets, or (virtual=) the
     virtual set derived from the clusters, prep's markers replaced by it."""
-    from motionprior.calibration import calibrate
-    from motionprior.markers import load_markerset
-    from motionprior.reconstruct import ReconConfig
-    from motionprior.recording import Recording
+    from motionprior.data.io.recording import Recording
+    from motionprior.recon.calibration import calibrate
+    from motionprior.recon.markers import load_markerset
+    from motionprior.recon.reconstructor import ReconConfig
 
     offsets = None
     n = int(cfg.calibration_frames or 0)
@@ -537,19 +537,19 @@ def run(cfg: DictConfig) -> dict:
         recording = load_recording(cfg.markers, cfg.markers_units, up)
     import torch
 
-    from motionprior import canonical
-    from motionprior.dataset import load_canonical
+    from motionprior.data import canonical
+    from motionprior.data.cache import load_canonical
+    from motionprior.data.io import save_bvh
+    from motionprior.data.motion import Motion
     from motionprior.evaluation.metrics import sequence_errors, summarize
     from motionprior.evaluation.prior_cache import fit_or_load
-    from motionprior.io import save_bvh
-    from motionprior.markers import markerset_from_dict
-    from motionprior.motion import Motion
-    from motionprior.reconstruct import ReconConfig, Reconstructor
-    from motionprior.stream import latency_summary
+    from motionprior.recon.markers import markerset_from_dict
+    from motionprior.recon.reconstructor import ReconConfig, Reconstructor
+    from motionprior.recon.stream import latency_summary
 
     if cfg.threads:
         torch.set_num_threads(int(cfg.threads))
-    from motionprior.physical_markers import is_physical, physical_markerset_from_dict
+    from motionprior.recon.physical_markers import is_physical, physical_markerset_from_dict
 
     physical = None
     try:
@@ -649,7 +649,7 @@ def run(cfg: DictConfig) -> dict:
     written = {"bvh": str(out / "reconstruction.bvh")}
     save_bvh(result, out / "reconstruction.bvh")
     if prep.source is not None:
-        from motionprior.retarget import from_canonical
+        from motionprior.data.retarget import from_canonical
 
         src = prep.source
         native = from_canonical(result, src.tpose, src.native.skeleton)

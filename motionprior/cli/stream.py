@@ -92,7 +92,7 @@ def frame_message(
     """The OSC datagram of one frame: positions (M, 3), rotations (M, 3, 3) or None."""
     from pythonosc.osc_message_builder import OscMessageBuilder
 
-    from motionprior.recording import rotations_to_quaternions
+    from motionprior.data.io.recording import rotations_to_quaternions
 
     b = OscMessageBuilder(FRAME_ADDRESS)
     b.add_arg(int(frame), "i")
@@ -115,7 +115,7 @@ def end_message() -> bytes:
 
 def _mirror_quat(R: np.ndarray) -> np.ndarray:
     """(J, 3, 3) right-handed rotations -> (J, 4) x, y, z, w in the X-mirrored (Unity) frame."""
-    from motionprior.recording import rotations_to_quaternions
+    from motionprior.data.io.recording import rotations_to_quaternions
 
     wxyz = rotations_to_quaternions(R)
     return np.stack([wxyz[:, 1], -wxyz[:, 2], -wxyz[:, 3], wxyz[:, 0]], axis=1)
@@ -228,7 +228,7 @@ class LiveServer:
     def _parse(self, dgram: bytes) -> tuple[int, float, np.ndarray, np.ndarray | None] | None:
         from pythonosc.osc_message import OscMessage, ParseError
 
-        from motionprior.recording import quaternions_to_rotations
+        from motionprior.data.io.recording import quaternions_to_rotations
 
         try:
             msg = OscMessage(dgram)
@@ -297,8 +297,8 @@ class LiveServer:
 
 def record_bvh(res: LiveResult, skeleton, fps: float, path: str | Path, name: str = "live"):
     """Write the solved frames of a LiveResult as BVH (the canonical body)."""
-    from motionprior.io import save_bvh
-    from motionprior.motion import Motion
+    from motionprior.data.io import save_bvh
+    from motionprior.data.motion import Motion
 
     save_bvh(Motion(name, fps, skeleton, np.stack(res.root), np.stack(res.local)), path)
 
@@ -306,8 +306,8 @@ def record_bvh(res: LiveResult, skeleton, fps: float, path: str | Path, name: st
 def _recon_config(name: str, window: int):
     import yaml
 
-    from motionprior.paths import config_dir
-    from motionprior.reconstruct import ReconConfig
+    from motionprior.data.paths import config_dir
+    from motionprior.recon.reconstructor import ReconConfig
 
     path = config_dir() / "recon" / f"{name}.yaml"
     if not path.is_file():
@@ -337,10 +337,10 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from motionprior.cli.reconstruct import InputError, load_motion_file, load_saved_prior
-    from motionprior.markers import load_markerset
-    from motionprior.reconstruct import Reconstructor
-    from motionprior.stream import StreamingReconstructor
-    from motionprior.template import template_skeleton
+    from motionprior.data.template import template_skeleton
+    from motionprior.recon.markers import load_markerset
+    from motionprior.recon.reconstructor import Reconstructor
+    from motionprior.recon.stream import StreamingReconstructor
 
     torch.set_num_threads(max(1, args.threads))
     try:

@@ -19,7 +19,7 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from motionprior.paths import config_dir
+from motionprior.data.paths import config_dir
 
 # what Hydra puts in a run directory itself (its configs, the job log)
 _HYDRA_FILES = {".hydra"}

@@ -10,8 +10,8 @@ import numpy as np
 import torch
 from tensorboard.compat.proto.summary_pb2 import Summary
 
-from motionprior.kinematics import ForwardKinematics
-from motionprior.motion import Motion
+from motionprior.data.motion import Motion
+from motionprior.ops.kinematics import ForwardKinematics
 from motionprior.viz import (
     error_over_time,
     per_joint_error_bars,

@@ -28,9 +28,10 @@ from lightning.pytorch.loggers import TensorBoardLogger
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader
 
-from motionprior import canonical
-from motionprior.catalog import Catalog
-from motionprior.dataset import load_canonical
+from motionprior.data import canonical
+from motionprior.data.cache import load_canonical
+from motionprior.data.catalog import Catalog
+from motionprior.data.template import template_skeleton
 from motionprior.evaluation.corruption import corrupt_markers
 from motionprior.evaluation.lightning_module import (
     LengthBatches,
@@ -47,9 +48,8 @@ from motionprior.evaluation.protocol import (
     make_splits,
 )
 from motionprior.features import PoseFeaturizer
-from motionprior.markers import markerset_from_dict, synthesize_markers
-from motionprior.reconstruct import ReconConfig, Reconstructor
-from motionprior.template import template_skeleton
+from motionprior.recon.markers import markerset_from_dict, synthesize_markers
+from motionprior.recon.reconstructor import ReconConfig, Reconstructor
 
 log = logging.getLogger(__name__)
 DONE = "metrics.json"
@@ -251,8 +251,8 @@ def _write_csvs(out: Path, s: dict) -> None:
 
 
 def _save_bvhs(folder: Path, module: ReconstructionEvaluator) -> None:
-    from motionprior.io import save_bvh
-    from motionprior.motion import Motion
+    from motionprior.data.io import save_bvh
+    from motionprior.data.motion import Motion
 
     folder.mkdir(exist_ok=True)
     for item, local, root in module.results:

@@ -12,10 +12,10 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, Sampler
 
+from motionprior.data.motion import Motion
+from motionprior.data.skeleton import Skeleton
 from motionprior.evaluation.metrics import SequenceErrors, sequence_errors, summarize
-from motionprior.motion import Motion
-from motionprior.reconstruct import Reconstructor, sequences_from_markers
-from motionprior.skeleton import Skeleton
+from motionprior.recon.reconstructor import Reconstructor, sequences_from_markers
 
 
 @dataclass

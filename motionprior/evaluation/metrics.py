@@ -17,10 +17,10 @@ import numpy as np
 import roma
 import torch
 
-from motionprior.kinematics import ForwardKinematics
-from motionprior.motion import Motion
-from motionprior.rotations import rotation_angle
-from motionprior.skeleton import Skeleton
+from motionprior.data.motion import Motion
+from motionprior.data.skeleton import Skeleton
+from motionprior.ops.kinematics import ForwardKinematics
+from motionprior.ops.so3 import rotation_angle
 
 JITTER_FPS = 60.0
 

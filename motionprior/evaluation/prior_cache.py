@@ -21,9 +21,9 @@ import numpy as np
 import torch
 
 from motionprior import __version__
-from motionprior.catalog import Clip
+from motionprior.data.catalog import Clip
+from motionprior.data.motion import Motion
 from motionprior.features import PoseFeaturizer, windows
-from motionprior.motion import Motion
 from motionprior.priors import build_prior, load_prior
 
 
@@ -49,7 +49,7 @@ def _code_hash() -> str:
     """Hash of the source that fits a prior (the priors package and the featurizer) and of
     what the training motions depend on: editing any of it invalidates cached priors."""
     import motionprior
-    from motionprior.dataset import _code_hash as motion_code
+    from motionprior.data.cache import _code_hash as motion_code
 
     root = Path(motionprior.__file__).parent
     h = hashlib.sha1(motion_code().encode())

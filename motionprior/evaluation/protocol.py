@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motionprior.catalog import Catalog, Clip
+from motionprior.data.catalog import Catalog, Clip
 
 PAPER_CATEGORIES = ("walking", "jumping", "punching", "golf")
 GROUPS = ("take", "source")

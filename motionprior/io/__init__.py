@@ -1,14 +1,17 @@
-"""Reading and writing motion files: BVH and CMU ASF/AMC, in metres."""
+"""Public contract (DESIGN.md): `motionprior.io.load_motion / save_bvh / MotionFormatError`.
 
-from __future__ import annotations
+The readers live in `motionprior.data.io`; this module re-exports them under the documented name.
+"""
 
-import os
-
-from motionprior.io.asf_amc import read_amc, read_asf
-from motionprior.io.bvh import read_bvh, save_bvh
-from motionprior.io.errors import MotionFormatError
-from motionprior.io.units import UNITS
-from motionprior.motion import Motion
+from motionprior.data.io import (
+    UNITS,
+    MotionFormatError,
+    load_motion,
+    read_amc,
+    read_asf,
+    read_bvh,
+    save_bvh,
+)
 
 __all__ = [
     "load_motion",
@@ -19,19 +22,3 @@ __all__ = [
     "MotionFormatError",
     "UNITS",
 ]
-
-
-def load_motion(
-    path: str | os.PathLike, *, asf: str | os.PathLike | None = None, units: str | float = "auto"
-) -> Motion:
-    """Load a .bvh, or an .amc (with its .asf found beside it, or given as `asf`).
-
-    units: "auto" (guessed for BVH; the ASF's own unit for AMC), a name in UNITS, or metres per
-    file unit. Raises MotionFormatError, naming the file and line, on malformed input.
-    """
-    ext = os.path.splitext(os.fspath(path))[1].lower()
-    if ext == ".bvh":
-        return read_bvh(path, units=units)
-    if ext == ".amc":
-        return read_amc(path, asf=asf, units="asf" if units == "auto" else units)
-    raise MotionFormatError(path, f"unknown motion file type {ext!r} (expected .bvh or .amc)")

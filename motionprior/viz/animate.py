@@ -19,7 +19,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from motionprior.motion import Motion
+from motionprior.data.motion import Motion
 from motionprior.viz.compare import joint_positions
 from motionprior.viz.skeleton_plot import (
     NEUTRAL,

@@ -9,8 +9,8 @@ first's joints of the same name, in cm, frame by frame, on a scale of 0 to --err
 as reconstruction.gif). Two motions on different rigs (a native BVH and motionprior's
 canonical-body reconstruction.bvh) are both retargeted to the canonical body first, as the
 catalog loads clips (a T-pose first frame dropped). Markers are drawn (as diamonds) only with
---markers: a marker recording (.csv or .npz, motionprior.recording) or an NPZ with `positions`
-(T, M, 3) in metres, T the first motion's frames, and optionally `names` (M,).
+--markers: a marker recording (.csv or .npz, motionprior.data.io.recording) or an NPZ with
+`positions` (T, M, 3) in metres, T the first motion's frames, and optionally `names` (M,).
 Bad input ends with a one-line error and exit status 1 (2 for bad arguments).
 """
 
@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from motionprior import canonical
-from motionprior.io import MotionFormatError, load_motion
-from motionprior.motion import Motion
+from motionprior.data import canonical
+from motionprior.data.io import MotionFormatError, load_motion
+from motionprior.data.motion import Motion
 from motionprior.viz.animate import ERROR_MAX_CM
 
 PROG = "motionprior-view"
@@ -95,9 +95,10 @@ def parse_size(text: str | None) -> tuple[int, int] | None:
 
 
 def load_markers(path: str) -> np.ndarray:
-    """(T, M, 3) marker positions from a recording (.csv, or an .npz in motionprior.recording's
-    format) or a plain NPZ of `positions`, or InputError saying what is wrong."""
-    from motionprior.recording import read_recording
+    """(T, M, 3) marker positions from a recording (.csv, or an .npz in the
+    motionprior.data.io.recording format) or a plain NPZ of `positions`, or InputError saying
+    what is wrong."""
+    from motionprior.data.io.recording import read_recording
 
     if Path(path).suffix.lower() == ".csv":
         try:

@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from motionprior.kinematics import ForwardKinematics
-from motionprior.motion import Motion
+from motionprior.data.motion import Motion
+from motionprior.ops.kinematics import ForwardKinematics
 
 
 def joint_positions(motion: Motion) -> np.ndarray:

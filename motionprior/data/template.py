@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from motionprior import canonical
-from motionprior.markers import Markerset
-from motionprior.skeleton import Skeleton
+from motionprior.data import canonical
+from motionprior.data.skeleton import Skeleton
+from motionprior.recon.markers import Markerset
 
 # A template canonical body (CMU subject 02, ~1.7 m; metres): the subject of a recording given
 # without `skeleton=` / `reference=` is this body, scaled to the recorded marker distances.

@@ -30,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from motionprior.io.errors import MotionFormatError
-from motionprior.recording import UNITS, Recording
+from motionprior.data.io.errors import MotionFormatError
+from motionprior.data.io.recording import UNITS, Recording
 
 _AXES = {"+X": (0, 1.0), "-X": (0, -1.0), "+Y": (1, 1.0), "-Y": (1, -1.0), "+Z": (2, 1.0)}
 _AXES["-Z"] = (2, -1.0)

@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from motionprior.io.errors import MotionFormatError, read_text
-from motionprior.io.units import unit_scale
-from motionprior.motion import Motion
-from motionprior.skeleton import Skeleton
+from motionprior.data.io.errors import MotionFormatError, read_text
+from motionprior.data.io.units import unit_scale
+from motionprior.data.motion import Motion
+from motionprior.data.skeleton import Skeleton
 
 _DOFS = ("tx", "ty", "tz", "rx", "ry", "rz")
 

@@ -21,12 +21,12 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from motionprior import canonical
-from motionprior.kinematics import ForwardKinematics
-from motionprior.motion import Motion
-from motionprior.rigs import Rig, detect_rig, rest_rotations
-from motionprior.rotations import frame_alignment, minimal_rotation, rotation_angle
-from motionprior.skeleton import Skeleton
+from motionprior.data import canonical
+from motionprior.data.motion import Motion
+from motionprior.data.rigs import Rig, detect_rig, rest_rotations
+from motionprior.data.skeleton import Skeleton
+from motionprior.ops.kinematics import ForwardKinematics
+from motionprior.ops.so3 import frame_alignment, minimal_rotation, rotation_angle
 
 _UP_TO_Y = {"y": np.eye(3), "z": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])}
 _MIN_BONE = 0.01  # metres: shorter bones cannot give a direction (cgspeed's zero-length thorax)

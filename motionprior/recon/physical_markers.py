@@ -2,7 +2,7 @@
 
 A physical set names the labels a capture system records (``LFHD``, ``LASI``, ...), each
 rigidly attached to a canonical joint at an offset in that joint's frame (an initial guess:
-`motionprior.calibration` refines it per subject), and groups of labels on one joint that
+`motionprior.recon.calibration` refines it per subject), and groups of labels on one joint that
 form a rigid cluster. From a cluster with at least three markers seen in a frame, the joint's
 position and orientation follow by a least-squares rigid fit (Kabsch) of the markers' offsets
 to their positions; the ``virtual`` section says which cluster gives each marker of a virtual
@@ -24,10 +24,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
-from motionprior import canonical
-from motionprior.markers import Marker, Markerset, load_markerset
-from motionprior.paths import config_dir
-from motionprior.recording import Recording
+from motionprior.data import canonical
+from motionprior.data.io.recording import Recording
+from motionprior.data.paths import config_dir
+from motionprior.recon.markers import Marker, Markerset, load_markerset
 
 
 @dataclass(frozen=True)

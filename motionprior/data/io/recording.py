@@ -3,7 +3,7 @@
 A recording is what a capture system (or `examples/make_recording.py`) gives the
 reconstruction: T frames at a fixed rate, M named markers, each sample a position and
 optionally an orientation, NaN where the sample is missing. Positions are in the canonical
-world frame (Y up; see `motionprior.canonical`); an orientation is the rotation taking the
+world frame (Y up; see `motionprior.data.canonical`); an orientation is the rotation taking the
 marker's local frame to the world (for a virtual marker, its joint's global rotation).
 
 CSV (``.csv``), version 1::

@@ -1,6 +1,6 @@
 """Batched Gauss-Newton / Levenberg-Marquardt for the per-frame MAP problem (`recon=gn`).
 
-The per-frame energy of `motionprior.reconstruct.FrameEnergy`,
+The per-frame energy of `motionprior.recon.reconstructor.FrameEnergy`,
 
     E(q) = 1/2 |rho(q)|^2 + lambda_p E_prior(x(q)),
 
@@ -72,11 +72,11 @@ from typing import TYPE_CHECKING
 import torch
 from torch import Tensor, nn
 
-from motionprior.energy import MarkerModel, skew
-from motionprior.rotations import heading_rotation, so3_log
+from motionprior.ops.so3 import heading_rotation, so3_log
+from motionprior.recon.energy import MarkerModel, skew
 
 if TYPE_CHECKING:
-    from motionprior.reconstruct import FrameEnergy, ReconConfig
+    from motionprior.recon.reconstructor import FrameEnergy, ReconConfig
 
 __all__ = [
     "ConditionalPrior",
@@ -128,7 +128,7 @@ def exp_and_right_jacobian(theta: Tensor) -> tuple[Tensor, Tensor]:
     """(..., 3) rotation vectors -> Exp(theta) and J_r(theta), both (..., 3, 3), from one skew
     matrix K: Exp = I + sin t / t K + (1 - cos t) / t^2 K^2, J_r = I - (1 - cos t) / t^2 K +
     (t - sin t) / t^3 K^2 (Taylor series near 0). The same values as roma.rotvec_to_rotmat and
-    motionprior.energy.right_jacobian, in half the operations."""
+    motionprior.recon.energy.right_jacobian, in half the operations."""
     t2 = (theta * theta).sum(-1, keepdim=True).unsqueeze(-1)
     small = t2 < 1e-8
     t2s = torch.where(small, torch.ones_like(t2), t2)
@@ -887,7 +887,7 @@ def solve_frame(
 
 def _tilt(root: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     """Root tilt x_0 = log(Ry(-heading) R) (B, 3) of root rotations R (B, 3, 3), as
-    motionprior.energy.pose_vector computes it, with Ry(-heading) (B, 3, 3), the forward axis
+    motionprior.recon.energy.pose_vector computes it, with Ry(-heading) (B, 3, 3), the forward axis
     f = R e_z (B, 3) and f_x^2 + f_z^2 (B,) for `_tilt_jacobian`."""
     f = root[..., :, 2]
     ry = heading_rotation(-torch.atan2(f[..., 0], f[..., 2]))

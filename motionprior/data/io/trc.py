@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from motionprior.io.c3d import _up_option, lab_to_world
-from motionprior.io.errors import MotionFormatError, read_text
-from motionprior.recording import UNITS, Recording
+from motionprior.data.io.c3d import _up_option, lab_to_world
+from motionprior.data.io.errors import MotionFormatError, read_text
+from motionprior.data.io.recording import UNITS, Recording
 
 
 def _cells(line: str) -> list[str]:

@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from motionprior.skeleton import Skeleton
+from motionprior.data.skeleton import Skeleton
 
 
 @dataclass

@@ -2,7 +2,7 @@
 
 The CMU site serves one folder per subject: trial 02_01 is `{base}02/02_01.amc` and the
 subject's skeleton `{base}02/02.asf`. Files land in `OUT/<subject>/` under the same names, the
-layout `motionprior.io.load_motion` expects (the ASF beside the AMC).
+layout `motionprior.data.io.load_motion` expects (the ASF beside the AMC).
 
 Guarantees: a file under its final name is always complete (downloads go to a temporary file in
 the same folder and are `os.replace`d into place, after a Content-Length check), so a file that
@@ -14,7 +14,7 @@ Exit status of `run`: 0 all files present and valid, 1 some files failed (summar
 2 bad arguments (trial ids, list names), 3 server unreachable, 130 interrupted (Ctrl-C).
 
 Use `add_arguments`/`run` to mount the command in a larger CLI, or `main` standalone
-(`python -m motionprior.download cmu --list small --out data/cmu`).
+(`python -m motionprior.data.download cmu --list small --out data/cmu`).
 """
 
 from __future__ import annotations
@@ -400,7 +400,7 @@ def verify(jobs: Sequence[FileJob], fetched: set[Path], say: Callable[[str], Non
     An AMC is checked when it or its subject's ASF was fetched now (files that were already
     present were checked by the run that fetched them). Returns failure messages.
     """
-    from motionprior.io import MotionFormatError, load_motion, read_asf  # heavy: numpy/scipy
+    from motionprior.data.io import MotionFormatError, load_motion, read_asf  # heavy: numpy/scipy
 
     failures = []
     asfs = {j.subject: j for j in jobs if j.trial is None}

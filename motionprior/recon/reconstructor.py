@@ -8,8 +8,9 @@ For every frame t, with the m previously reconstructed poses fixed:
 
 q = [root position (3), root rotation vector (3), rotation vector of every moving joint].
 Many sequences are solved together: the per-frame problems of a batch are independent, and the
-default solver (`motionprior.optim.batched_lbfgs`) gives each exactly what torch.optim.LBFGS
-would give it alone. Missing markers (NaN) drop out of E_lik. `prior=None` is plain IK.
+default L-BFGS solver (`recon.solvers.lbfgs.batched_lbfgs`) gives each exactly what
+torch.optim.LBFGS would give it alone. Missing markers (NaN) drop out of E_lik. `prior=None`
+is plain IK.
 """
 
 from __future__ import annotations
@@ -23,12 +24,12 @@ import roma
 import torch
 from torch import nn
 
-from motionprior.energy import LikelihoodFunction, MarkerModel, pose_vector
+from motionprior.data.skeleton import Skeleton
 from motionprior.features import PoseFeaturizer
-from motionprior.kinematics import ForwardKinematics
-from motionprior.markers import Markerset
-from motionprior.rotations import so3_log
-from motionprior.skeleton import Skeleton
+from motionprior.ops.kinematics import ForwardKinematics
+from motionprior.ops.so3 import so3_log
+from motionprior.recon.energy import LikelihoodFunction, MarkerModel, pose_vector
+from motionprior.recon.markers import Markerset
 
 
 @dataclass
@@ -40,7 +41,7 @@ class ReconConfig:
     window: int = 1  # m: previous poses in the prior's window
     prior_weight: float = 1.0
     use_orientation: bool = True
-    solver: str = "batched"  # batched | summed | each (L-BFGS, motionprior.optim) | gn | lm
+    solver: str = "batched"  # batched | summed | each (L-BFGS, recon.solvers.lbfgs) | gn | lm
     max_iter: int = 20
     first_max_iter: int = 200  # the first frame starts cold
     first_starts: int = 64  # cold frames: solve from this many starts (prior means), keep the best
@@ -86,7 +87,7 @@ class Reconstruction:
 class FrameEnergy(nn.Module):
     """E_lik + E_prior for one frame of B sequences: (B, n_q) unknowns -> (B,) energies.
 
-    gradient="analytic" (default) attaches the closed-form gradient of motionprior.energy;
+    gradient="analytic" (default) attaches the closed-form gradient of motionprior.recon.energy;
     "autograd" differentiates the same energy through FK (the reference it is tested against).
     """
 
@@ -387,7 +388,7 @@ class FrameSolver:
         """One frame's B problems from q (B, n_q) with the configured solver."""
         cfg = self.r.config
         if cfg.solver in ("gn", "lm"):
-            from motionprior.gauss_newton import solve_frame  # the structured solver
+            from motionprior.recon.solvers.gauss_newton import solve_frame  # the structured solver
 
             return solve_frame(
                 energy, q, c_pos, c_rot, weight, history, prior, cfg, self.max_iter_next
@@ -467,8 +468,8 @@ def _log_prob(prior: nn.Module, window: torch.Tensor, rows: torch.Tensor | None)
 
 
 def _solve(solver: str, objective, x0: torch.Tensor, **kw):
-    """Run one of the L-BFGS variants of motionprior.optim on the frame's B problems."""
-    from motionprior import optim
+    """Run one of the L-BFGS variants of recon.solvers.lbfgs on the frame's B problems."""
+    from motionprior.recon.solvers import lbfgs as optim
 
     solvers = {
         "batched": optim.batched_lbfgs,

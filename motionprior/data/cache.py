@@ -19,11 +19,11 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from tqdm.auto import tqdm
 
-from motionprior import canonical
-from motionprior.catalog import Catalog, Clip
-from motionprior.motion import Motion
-from motionprior.rigs import rig_dir
-from motionprior.skeleton import Skeleton
+from motionprior.data import canonical
+from motionprior.data.catalog import Catalog, Clip
+from motionprior.data.motion import Motion
+from motionprior.data.rigs import rig_dir
+from motionprior.data.skeleton import Skeleton
 
 CACHE_FORMAT = 1
 
@@ -36,14 +36,11 @@ def _rig_hash(name: str) -> str:
 def _code_hash() -> str:
     """Hash of the source of every module a canonical motion depends on: editing the
     retargeting or a reader invalidates the cache by itself."""
-    import motionprior
-
-    root = Path(motionprior.__file__).parent
-    files = ["canonical.py", "retarget.py", "rigs.py", "catalog.py", "motion.py", "skeleton.py"]
-    files += sorted(p.name for p in (root / "io").glob("*.py"))
+    root = Path(__file__).parent  # motionprior/data
+    names = ["canonical.py", "retarget.py", "rigs.py", "catalog.py", "motion.py", "skeleton.py"]
+    files = [root / n for n in names] + sorted((root / "io").glob("*.py"))
     h = hashlib.sha1()
-    for name in files:
-        path = root / name if (root / name).exists() else root / "io" / name
+    for path in files:
         h.update(path.read_bytes())
     return h.hexdigest()[:12]
 

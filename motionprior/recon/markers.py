@@ -14,11 +14,11 @@ import torch
 import yaml
 from torch import nn
 
-from motionprior.kinematics import ForwardKinematics
-from motionprior.motion import Motion
-from motionprior.paths import config_dir
-from motionprior.rigs import Rig
-from motionprior.skeleton import Skeleton
+from motionprior.data.motion import Motion
+from motionprior.data.paths import config_dir
+from motionprior.data.rigs import Rig
+from motionprior.data.skeleton import Skeleton
+from motionprior.ops.kinematics import ForwardKinematics
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,7 @@ def markerset_from_dict(cfg: dict) -> Markerset:
     if cfg.get("physical"):
         raise ValueError(
             f"markerset {cfg.get('name')} is a physical marker set (skin labels): read it with "
-            "motionprior.physical_markers.load_physical_markerset"
+            "motionprior.recon.physical_markers.load_physical_markerset"
         )
     markers = []
     for part, entries in cfg["parts"].items():

@@ -37,11 +37,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from motionprior import canonical
+from motionprior.data import canonical
+from motionprior.data.skeleton import Skeleton
 from motionprior.features import PoseFeaturizer
-from motionprior.physical_markers import PhysicalMarkerset
-from motionprior.reconstruct import FrameEnergy, ReconConfig, Reconstructor, _wrap_rotvecs
-from motionprior.skeleton import Skeleton
+from motionprior.recon.physical_markers import PhysicalMarkerset
+from motionprior.recon.reconstructor import FrameEnergy, ReconConfig, Reconstructor, _wrap_rotvecs
 
 #: the body's unknowns by default: one length scale per group of bones (directions stay the
 #: initial body's, the canonical T-pose axes, so joint rotations keep their meaning): each
@@ -242,7 +242,7 @@ def calibrate(
     the pose prior's weight here (41 markers pin the poses; a full-weight prior, fitted on
     other people, pulls them towards its poses and the body absorbs the pull: on the
     experiment's walks weight 1 left the limb bones ~6% off, 0.01 ~2%)."""
-    from motionprior.gauss_newton import solve_frame
+    from motionprior.recon.solvers.gauss_newton import solve_frame
 
     if positions.ndim != 3 or positions.shape[1:] != (len(physical), 3):
         raise ValueError(f"positions must be (N, {len(physical)}, 3), got {positions.shape}")
@@ -331,7 +331,7 @@ def _joint_gn(
     """Levenberg-Marquardt on the whole calibration energy, poses q (N, n_q) and body x
     (body parameters, offsets) together; steps are accepted where the energy decreases.
     apply(x) sets the marker offsets and returns the skeleton of x."""
-    from motionprior.gauss_newton import (
+    from motionprior.recon.solvers.gauss_newton import (
         _curvature,
         _evaluate,
         _Problems,

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from motionprior.reconstruct import FrameSolver, Reconstructor
-from motionprior.skeleton import Skeleton
+from motionprior.data.skeleton import Skeleton
+from motionprior.recon.reconstructor import FrameSolver, Reconstructor
 
 
 @dataclass

@@ -13,10 +13,10 @@ import warnings
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from motionprior.io.errors import MotionFormatError, read_text
-from motionprior.io.units import guess_units, longest_chain, unit_scale
-from motionprior.motion import Motion
-from motionprior.skeleton import Skeleton
+from motionprior.data.io.errors import MotionFormatError, read_text
+from motionprior.data.io.units import guess_units, longest_chain, unit_scale
+from motionprior.data.motion import Motion
+from motionprior.data.skeleton import Skeleton
 
 _CHANNELS = {
     "xposition": "Xposition",

@@ -10,9 +10,9 @@ import numpy as np
 import yaml
 from scipy.spatial.transform import Rotation
 
-from motionprior import canonical
-from motionprior.paths import config_dir
-from motionprior.skeleton import Skeleton
+from motionprior.data import canonical
+from motionprior.data.paths import config_dir
+from motionprior.data.skeleton import Skeleton
 
 
 @dataclass(frozen=True)

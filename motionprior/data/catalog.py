@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
-from motionprior.io import MotionFormatError, load_motion
-from motionprior.motion import Motion
-from motionprior.retarget import build_tpose, to_canonical
-from motionprior.rigs import load_rig
-from motionprior.rotations import rotation_angle
+from motionprior.data.io import MotionFormatError, load_motion
+from motionprior.data.motion import Motion
+from motionprior.data.retarget import build_tpose, to_canonical
+from motionprior.data.rigs import load_rig
+from motionprior.ops.so3 import rotation_angle
 
 REQUIRED = ("path", "category", "frames", "fps", "skeleton")
 CATEGORIES = ("walking", "jumping", "punching", "golf", "other")

@@ -22,7 +22,7 @@ import numpy as np
 import roma
 import torch
 
-from motionprior.rotations import so3_log, split_heading
+from motionprior.ops.so3 import so3_log, split_heading
 
 
 def skew(v: torch.Tensor) -> torch.Tensor:

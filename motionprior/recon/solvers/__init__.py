@@ -1,0 +1,1 @@
+"""Per-frame MAP solvers: structured Gauss-Newton (`gauss_newton`) and batched L-BFGS (`lbfgs`)."""
