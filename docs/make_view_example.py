@@ -94,8 +94,8 @@ def reconstructed_motions(data_root: Path | None, seconds: float = 4.0):
 
 
 def file_motions(ref_path: str, rec_path: str, markers_path: str | None):
+    from motionprior.cli.view import load_markers
     from motionprior.data.io import load_motion
-    from motionprior.viz.cli import load_markers
 
     ref, rec = load_motion(ref_path), load_motion(rec_path)
     ref.name, rec.name = Path(ref_path).stem, Path(rec_path).stem

@@ -44,10 +44,10 @@ from motionprior.cli.reconstruct import (
 from motionprior.data.io.recording import Recording, read_recording
 from motionprior.data.motion import Motion
 from motionprior.data.paths import config_dir
-from motionprior.data.template import template_skeleton
 from motionprior.recon.markers import load_markerset
 from motionprior.recon.reconstructor import ReconConfig, Reconstructor
 from motionprior.recon.stream import StreamingReconstructor, latency_summary
+from motionprior.recon.template import template_skeleton
 
 
 def markerset_for(names: list[str], name: str | None):

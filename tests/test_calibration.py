@@ -14,7 +14,6 @@ import yaml
 from motionprior.data.cache import load_canonical
 from motionprior.data.catalog import Catalog
 from motionprior.data.paths import config_dir
-from motionprior.data.template import template_skeleton
 from motionprior.evaluation.prior_cache import training_windows
 from motionprior.features import PoseFeaturizer
 from motionprior.ops.kinematics import ForwardKinematics
@@ -30,6 +29,7 @@ from motionprior.recon.calibration import (
 from motionprior.recon.markers import synthesize_markers
 from motionprior.recon.physical_markers import load_physical_markerset
 from motionprior.recon.reconstructor import ReconConfig
+from motionprior.recon.template import template_skeleton
 
 LIMBS = ("l_knee", "r_knee", "l_ankle", "r_ankle", "l_elbow", "r_elbow", "l_wrist", "r_wrist")
 #: thigh, shank, upper arm: pinned by markers on both ends (the forearm is not asserted: the

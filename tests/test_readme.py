@@ -23,7 +23,7 @@ SCRIPTS = {
     "motionprior-eval": "motionprior.cli.evaluate",
     "motionprior-tables": "motionprior.cli.tables",
     "motionprior-fit": "motionprior.cli.fit",
-    "motionprior-view": "motionprior.viz.cli",
+    "motionprior-view": "motionprior.cli.view",
     "motionprior-plot-kd": "motionprior.cli.plot_kd",
     "motionprior-reconstruct": "motionprior.cli.reconstruct",
 }

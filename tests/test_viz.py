@@ -14,6 +14,7 @@ import pytest
 from matplotlib.colors import to_rgb
 from scipy.spatial.transform import Rotation
 
+from motionprior.cli.view import main as view_main
 from motionprior.data.catalog import Catalog
 from motionprior.data.io import save_bvh
 from motionprior.recon.markers import load_markerset, synthesize_markers
@@ -33,7 +34,6 @@ from motionprior.viz import (
     render_frames,
     to_video_tensor,
 )
-from motionprior.viz.cli import main as view_main
 from motionprior.viz.skeleton_plot import MARKER_COLOR, error_cmap
 
 

@@ -51,7 +51,6 @@ from motionprior.data.io.c3d import write_c3d  # noqa: E402
 from motionprior.data.io.marker_files import read_marker_file  # noqa: E402
 from motionprior.data.io.recording import Recording  # noqa: E402
 from motionprior.data.paths import config_dir  # noqa: E402
-from motionprior.data.template import template_skeleton  # noqa: E402
 from motionprior.evaluation.corruption import burst_mask  # noqa: E402
 from motionprior.evaluation.metrics import sequence_errors  # noqa: E402
 from motionprior.evaluation.prior_cache import training_windows  # noqa: E402
@@ -61,6 +60,7 @@ from motionprior.recon.calibration import bone_length_errors, calibrate  # noqa:
 from motionprior.recon.markers import load_markerset, synthesize_markers  # noqa: E402
 from motionprior.recon.physical_markers import load_physical_markerset  # noqa: E402
 from motionprior.recon.reconstructor import ReconConfig, Reconstructor  # noqa: E402
+from motionprior.recon.template import template_skeleton  # noqa: E402
 
 FPS = 60
 LIMBS = ("l_knee", "r_knee", "l_ankle", "r_ankle", "l_elbow", "r_elbow", "l_wrist", "r_wrist")

@@ -356,7 +356,7 @@ def prepare_input(
     elif prep.reference is not None and physical is None:  # (a physical set calibrates it)
         prep.skeleton = prep.reference.skeleton
     else:
-        from motionprior.data.template import template_skeleton
+        from motionprior.recon.template import template_skeleton
 
         prep.skeleton, scale = template_skeleton(pos, markerset)
         if physical is None or not cfg.calibration_frames:

@@ -337,10 +337,10 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from motionprior.cli.reconstruct import InputError, load_motion_file, load_saved_prior
-    from motionprior.data.template import template_skeleton
     from motionprior.recon.markers import load_markerset
     from motionprior.recon.reconstructor import Reconstructor
     from motionprior.recon.stream import StreamingReconstructor
+    from motionprior.recon.template import template_skeleton
 
     torch.set_num_threads(max(1, args.threads))
     try:

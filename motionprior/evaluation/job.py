@@ -31,7 +31,6 @@ from torch.utils.data import DataLoader
 from motionprior.data import canonical
 from motionprior.data.cache import load_canonical
 from motionprior.data.catalog import Catalog
-from motionprior.data.template import template_skeleton
 from motionprior.evaluation.corruption import corrupt_markers
 from motionprior.evaluation.lightning_module import (
     LengthBatches,
@@ -50,6 +49,7 @@ from motionprior.evaluation.protocol import (
 from motionprior.features import PoseFeaturizer
 from motionprior.recon.markers import markerset_from_dict, synthesize_markers
 from motionprior.recon.reconstructor import ReconConfig, Reconstructor
+from motionprior.recon.template import template_skeleton
 
 log = logging.getLogger(__name__)
 DONE = "metrics.json"
