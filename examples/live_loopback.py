@@ -38,7 +38,6 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from motionprior.cli.reconstruct import load_motion_file  # noqa: E402
 from motionprior.cli.stream import POSE_ADDRESS, end_message, frame_message  # noqa: E402
 from motionprior.data.cache import load_canonical  # noqa: E402
 from motionprior.data.catalog import Catalog  # noqa: E402
@@ -49,6 +48,7 @@ from motionprior.data.paths import config_dir  # noqa: E402
 from motionprior.evaluation.corruption import burst_mask  # noqa: E402
 from motionprior.evaluation.prior_cache import training_windows  # noqa: E402
 from motionprior.features import PoseFeaturizer  # noqa: E402
+from motionprior.inputs import load_motion_file  # noqa: E402
 from motionprior.priors import build_prior, load_prior  # noqa: E402
 from motionprior.recon.markers import load_markerset, synthesize_markers  # noqa: E402
 from motionprior.recon.reconstructor import (  # noqa: E402

@@ -35,19 +35,16 @@ import numpy as np
 import torch
 import yaml
 
-from motionprior.cli.reconstruct import (
-    InputError,
-    load_motion_file,
-    load_saved_prior,
-    read_markers,
-)
 from motionprior.data.io.recording import Recording, read_recording
 from motionprior.data.motion import Motion
 from motionprior.data.paths import config_dir
+from motionprior.errors import InputError
+from motionprior.inputs import load_motion_file, read_markers
 from motionprior.recon.markers import load_markerset
 from motionprior.recon.reconstructor import ReconConfig, Reconstructor
 from motionprior.recon.stream import StreamingReconstructor, latency_summary
 from motionprior.recon.template import template_skeleton
+from motionprior.reconstruct import load_saved_prior
 
 
 def markerset_for(names: list[str], name: str | None):

@@ -51,6 +51,8 @@ LAYERS = {
     "motionprior.evaluation": 7,
     "motionprior.fit": 8,
     "motionprior.evaluate": 8,
+    "motionprior.reconstruct": 8,
+    "motionprior.inputs": 8,
     "motionprior.cli": 9,
 }
 LAYER_NAMES = [
@@ -62,7 +64,7 @@ LAYER_NAMES = [
     "recon",
     "viz",
     "evaluation",
-    "fit/evaluate",
+    "fit/evaluate/reconstruct",
     "cli",
 ]
 
@@ -215,7 +217,7 @@ def test_module_size(name):
 
 def test_layers_flow_one_way():
     """data < ops < data pipelines < features < priors < recon < viz < evaluation <
-    fit/evaluate < cli."""
+    fit/evaluate/reconstruct < cli."""
     wrong, pending = [], []
     for name, deps in sorted(import_graph().items()):
         for dep in sorted(deps):

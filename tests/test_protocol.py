@@ -226,8 +226,8 @@ def test_reconstructing_a_catalog_clip_holds_out_its_whole_take(catalog, tmp_pat
     """motionprior-reconstruct input=02_01.amc must not train on TMoCo's 02_01.bvh."""
     from hydra import compose, initialize_config_dir
 
-    from motionprior.cli.reconstruct import training_clips
     from motionprior.data.paths import config_dir
+    from motionprior.reconstruct import training_clips
 
     amc = next(c for c in catalog.clips if c.take_id == "cmu:02_01" and c.path.endswith(".amc"))
     with initialize_config_dir(str(config_dir()), version_base="1.3"):

@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 
-from motionprior.cli.reconstruct import run
 from motionprior.data.io import load_motion
 from motionprior.data.io.recording import Recording, read_recording, write_recording
 from motionprior.data.paths import config_dir
 from motionprior.data.retarget import build_tpose, to_canonical
 from motionprior.data.rigs import load_rig
 from motionprior.recon.markers import load_markerset
+from motionprior.reconstruct import reconstruct as run
 from motionprior.viz import joint_positions
 
 REPO = Path(__file__).resolve().parents[1]
@@ -299,7 +299,7 @@ def test_bad_inputs_exit_with_one_line(data_dir, runs, tmp_path):
 
 def test_bad_inputs_raise_input_errors(data_dir, runs, tmp_path):
     """run(cfg): every other bad input is an InputError (what main() prints in one line)."""
-    from motionprior.cli.reconstruct import InputError
+    from motionprior.errors import InputError
 
     f = bad_files(tmp_path)
     rec = tmp_path / "ok.csv"

@@ -14,15 +14,16 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 
-from motionprior.cli.reconstruct import InputError, run
 from motionprior.data.cache import load_canonical
 from motionprior.data.catalog import Catalog
 from motionprior.data.io.c3d import write_c3d
 from motionprior.data.io.recording import Recording
 from motionprior.data.paths import config_dir
+from motionprior.errors import InputError
 from motionprior.evaluation.corruption import burst_mask
 from motionprior.recon.markers import synthesize_markers
 from motionprior.recon.physical_markers import load_physical_markerset
+from motionprior.reconstruct import reconstruct as run
 
 HELD_OUT = (
     "BandaiNamcoResearchInc__Bandai-Namco-Research-Motiondataset/"

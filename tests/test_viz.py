@@ -380,7 +380,7 @@ def test_cli_retargets_two_rigs_to_the_canonical_body(tmp_path, data_dir, capsys
     """A native CMU BVH against a canonical-body reconstruction.bvh: both are put on the
     canonical body for the user (no 'share no joint names' error), and the same motion is
     0 cm off; the colour scale is the one reconstruction.gif uses."""
-    from motionprior.cli.reconstruct import load_motion_file
+    from motionprior.inputs import load_motion_file
     from motionprior.viz.animate import ERROR_MAX_CM
     from tests.samples import SMALL_BVH
 

@@ -43,7 +43,6 @@ import yaml
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
-from motionprior.cli.reconstruct import reconstruct_frames  # noqa: E402
 from motionprior.data import canonical  # noqa: E402
 from motionprior.data.cache import load_canonical  # noqa: E402
 from motionprior.data.catalog import Catalog  # noqa: E402
@@ -61,6 +60,7 @@ from motionprior.recon.markers import load_markerset, synthesize_markers  # noqa
 from motionprior.recon.physical_markers import load_physical_markerset  # noqa: E402
 from motionprior.recon.reconstructor import ReconConfig, Reconstructor  # noqa: E402
 from motionprior.recon.template import template_skeleton  # noqa: E402
+from motionprior.reconstruct import reconstruct_frames  # noqa: E402
 
 FPS = 60
 LIMBS = ("l_knee", "r_knee", "l_ankle", "r_ankle", "l_elbow", "r_elbow", "l_wrist", "r_wrist")

@@ -336,11 +336,13 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     import torch
 
-    from motionprior.cli.reconstruct import InputError, load_motion_file, load_saved_prior
+    from motionprior.errors import InputError
+    from motionprior.inputs import load_motion_file
     from motionprior.recon.markers import load_markerset
     from motionprior.recon.reconstructor import Reconstructor
     from motionprior.recon.stream import StreamingReconstructor
     from motionprior.recon.template import template_skeleton
+    from motionprior.reconstruct import load_saved_prior
 
     torch.set_num_threads(max(1, args.threads))
     try:

@@ -171,8 +171,8 @@ def _canonical(motion: Motion, path: str, asf: str | None) -> Motion:
     names, a T-pose first frame dropped); unchanged if it already is on it."""
     if list(motion.skeleton.joint_names) == list(canonical.JOINTS):
         return motion
-    from motionprior.cli.reconstruct import InputError as LoadError
-    from motionprior.cli.reconstruct import load_motion_file
+    from motionprior.errors import InputError as LoadError
+    from motionprior.inputs import load_motion_file
 
     try:
         return load_motion_file(path, "motion", asf=asf).canonical

@@ -21,6 +21,7 @@ from tqdm.auto import tqdm
 
 from motionprior.data import canonical
 from motionprior.data.catalog import Catalog, Clip
+from motionprior.data.files import atomic_path, code_hash
 from motionprior.data.motion import Motion
 from motionprior.data.rigs import rig_dir
 from motionprior.data.skeleton import Skeleton
@@ -32,17 +33,17 @@ def _rig_hash(name: str) -> str:
     return hashlib.sha1((rig_dir() / f"{name}.yaml").read_bytes()).hexdigest()[:12]
 
 
-@lru_cache(maxsize=1)
-def _code_hash() -> str:
-    """Hash of the source of every module a canonical motion depends on: editing the
-    retargeting or a reader invalidates the cache by itself."""
+def motion_sources() -> list[Path]:
+    """The source of every module a canonical motion depends on (the retargeting, the
+    readers): editing any of it invalidates the cache by itself."""
     root = Path(__file__).parent  # motionprior/data
     names = ["canonical.py", "retarget.py", "rigs.py", "catalog.py", "motion.py", "skeleton.py"]
-    files = [root / n for n in names] + sorted((root / "io").glob("*.py"))
-    h = hashlib.sha1()
-    for path in files:
-        h.update(path.read_bytes())
-    return h.hexdigest()[:12]
+    return [root / n for n in names] + sorted((root / "io").glob("*.py"))
+
+
+@lru_cache(maxsize=1)
+def _code_hash() -> str:
+    return code_hash(motion_sources())
 
 
 def clip_cache_key(catalog: Catalog, clip: Clip, fps: float | None) -> str:
@@ -66,17 +67,16 @@ def clip_cache_key(catalog: Catalog, clip: Clip, fps: float | None) -> str:
 
 def _save(path: Path, m: Motion) -> None:
     rotvec = Rotation.from_matrix(m.local_rotations.reshape(-1, 3, 3)).as_rotvec()
-    tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
-    np.savez(
-        tmp,
-        rotvec=rotvec.reshape(m.num_frames, -1, 3),
-        root=m.root_positions,
-        offsets=m.skeleton.offsets,
-        ends=json.dumps({int(k): v.tolist() for k, v in m.skeleton.end_sites.items()}),
-        fps=m.fps,
-        name=m.name,
-    )
-    os.replace(tmp, path)
+    with atomic_path(path, ".npz") as tmp:
+        np.savez(
+            tmp,
+            rotvec=rotvec.reshape(m.num_frames, -1, 3),
+            root=m.root_positions,
+            offsets=m.skeleton.offsets,
+            ends=json.dumps({int(k): v.tolist() for k, v in m.skeleton.end_sites.items()}),
+            fps=m.fps,
+            name=m.name,
+        )
 
 
 def _load(path: Path) -> Motion:

@@ -31,6 +31,7 @@ from torch.utils.data import DataLoader
 from motionprior.data import canonical
 from motionprior.data.cache import load_canonical
 from motionprior.data.catalog import Catalog
+from motionprior.data.files import atomic_write
 from motionprior.evaluation.corruption import corrupt_markers
 from motionprior.evaluation.lightning_module import (
     LengthBatches,
@@ -53,12 +54,6 @@ from motionprior.recon.template import template_skeleton
 
 log = logging.getLogger(__name__)
 DONE = "metrics.json"
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def prior_config(cfg: DictConfig) -> dict | None:
@@ -119,7 +114,7 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
         return json.loads(done.read_text())
     t_start = time.perf_counter()
     torch.set_num_threads(int(cfg.eval.threads) if cfg.eval.threads else torch.get_num_threads())
-    _atomic_write(out / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    atomic_write(out / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     cat = Catalog.read(cfg.data.root, cfg.data.catalog)
     cache = Path(cfg.paths.cache)
     hparams = job_hparams(cfg)
@@ -128,13 +123,13 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
     except TooFewTrainingTakes as e:
         # the cell has no answer under this protocol: say so in the table, not a crash
         skipped = {"job": hparams, "skipped": str(e), "joints": list(canonical.JOINTS[1:])}
-        _atomic_write(out / "splits.json", json.dumps({"folds": [], "skipped": str(e)}))
+        atomic_write(out / "splits.json", json.dumps({"folds": [], "skipped": str(e)}))
         if not cfg.eval.dry_run:
-            _atomic_write(done, json.dumps(skipped, indent=1))
+            atomic_write(done, json.dumps(skipped, indent=1))
         print(f"skipped: {e}")
         return skipped
     check_disjoint(splits)
-    _atomic_write(
+    atomic_write(
         out / "splits.json",
         json.dumps({"group": cfg.eval.group, "folds": [s.as_dict() for s in splits]}, indent=1),
     )
@@ -233,7 +228,7 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
     _write_csvs(out, s)
     if cfg.eval.save_bvh:
         _save_bvhs(out / "bvh", module)
-    _atomic_write(done, json.dumps(s, indent=1))
+    atomic_write(done, json.dumps(s, indent=1))
     return s
 
 

@@ -4,7 +4,9 @@ A fold's prior depends on: the prior's config (family, K, d, reg_covar, tol, max
 the exact training clips (keys and content hashes), how windows are made (fps, window m,
 stride, cap) and the source code that fits it. The key is a hash of all of it; the prior
 file and its featurizer/metadata JSON are written to temporary names and renamed, so an
-interrupted fit never leaves a file that looks finished.
+interrupted fit never leaves a file that looks finished. Concurrent jobs (a sweep on several
+processes or machines) asking for one key fit it once: the fit holds `<key>.lock` (filelock),
+and a job that finds it held waits, then loads what the first wrote.
 """
 
 from __future__ import annotations
@@ -19,9 +21,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from filelock import FileLock
 
+import motionprior
 from motionprior import __version__
+from motionprior.data.cache import motion_sources
 from motionprior.data.catalog import Clip
+from motionprior.data.files import atomic_path, atomic_write, code_hash
 from motionprior.data.motion import Motion
 from motionprior.features import PoseFeaturizer, windows
 from motionprior.priors import build_prior, load_prior
@@ -48,14 +54,9 @@ def training_windows(
 def _code_hash() -> str:
     """Hash of the source that fits a prior (the priors package and the featurizer) and of
     what the training motions depend on: editing any of it invalidates cached priors."""
-    import motionprior
-    from motionprior.data.cache import _code_hash as motion_code
-
     root = Path(motionprior.__file__).parent
-    h = hashlib.sha1(motion_code().encode())
-    for path in sorted((root / "priors").glob("*.py")) + [root / "features.py"]:
-        h.update(path.read_bytes())
-    return h.hexdigest()[:12]
+    fitting = sorted((root / "priors").glob("*.py")) + [root / "features.py"]
+    return code_hash(fitting, salt=code_hash(motion_sources()))
 
 
 def prior_key(prior_cfg: dict, clips: Sequence[Clip], data_cfg: dict) -> str:
@@ -94,12 +95,50 @@ def fit_or_load(
     layout = {} if featurizer is None else {"featurizer": featurizer.state_dict()["moving"]}
     key = prior_key(prior_cfg or {"name": "none"}, clips, {**data_cfg, **layout})
     meta_path, prior_path = cache / f"{key}.json", cache / f"{key}.prior"
-    if meta_path.exists() and (prior_cfg is None or prior_path.exists()):
+
+    def cached() -> tuple[torch.nn.Module | None, PoseFeaturizer, dict] | None:
+        if not (meta_path.exists() and (prior_cfg is None or prior_path.exists())):
+            return None
         meta = json.loads(meta_path.read_text())
         feat = PoseFeaturizer.from_state_dict(meta["featurizer"])
         prior = load_prior(prior_path) if prior_cfg is not None else None
         return prior, feat, {**meta["info"], "cached": True, "key": key}
 
+    if (found := cached()) is not None:  # the common case: no lock taken
+        return found
+    # Parallel jobs of a sweep (hydra/launcher=joblib, submitit) often need the same prior:
+    # the first fits it under the key's lock file, the others wait for it and load its result
+    with FileLock(cache / f"{key}.lock"):
+        if (found := cached()) is not None:
+            return found
+        return _fit(
+            prior_cfg,
+            clips,
+            load_motions,
+            data_cfg,
+            featurizer,
+            on_iteration,
+            progress,
+            key,
+            meta_path,
+            prior_path,
+        )
+
+
+def _fit(
+    prior_cfg: dict | None,
+    clips: Sequence[Clip],
+    load_motions: Callable[[Sequence[Clip]], list[Motion]],
+    data_cfg: dict,
+    featurizer: PoseFeaturizer | None,
+    on_iteration: Callable[[int, float], None] | None,
+    progress: bool,
+    key: str,
+    meta_path: Path,
+    prior_path: Path,
+) -> tuple[torch.nn.Module | None, PoseFeaturizer, dict]:
+    """Fit the prior of `fit_or_load` and write it to the cache (prior file first, the
+    metadata last: the metadata's presence means the entry is complete)."""
     motions = load_motions(clips)
     feat = featurizer or PoseFeaturizer.fit(motions)
     info: dict = {
@@ -129,11 +168,8 @@ def fit_or_load(
             train_loglik=float(prior.train_loglik_),
             n_iter=int(getattr(prior, "n_iter_", len(prior.history))),
         )
-        tmp = prior_path.with_suffix(f".tmp{os.getpid()}")
-        prior.save(tmp)
-        os.replace(tmp, prior_path)
+        with atomic_path(prior_path) as tmp:
+            prior.save(tmp)
     meta = {"featurizer": feat.state_dict(), "info": info, "prior": prior_cfg, "data": data_cfg}
-    tmp = meta_path.with_suffix(f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(meta))
-    os.replace(tmp, meta_path)
+    atomic_write(meta_path, json.dumps(meta))
     return prior, feat, {**info, "cached": False, "key": key}

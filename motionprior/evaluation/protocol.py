@@ -136,6 +136,13 @@ def assign_folds(
     return out
 
 
+def database_clips(catalog: Catalog, category: str, db: str) -> list[Clip]:
+    """The clips a prior of `category` may train on: `self` the category's, `whole` all."""
+    if db not in DATABASES:
+        raise ValueError(f"data.db must be one of {list(DATABASES)}, got {db!r}")
+    return list(catalog.clips) if db == "whole" else catalog.select(category=category).clips
+
+
 def make_splits(
     catalog: Catalog,
     category: str,
@@ -155,12 +162,10 @@ def make_splits(
     template, not a statistical model: under `group="source"` the cell is marked, not filled;
     under `group="take"` it is a ValueError, too many folds for the category).
     """
-    if db not in DATABASES:
-        raise ValueError(f"data.db must be one of {list(DATABASES)}, got {db!r}")
+    pool = database_clips(catalog, category, db)
     gid = group_ids(catalog, group)
     fold_of = assign_folds(catalog, folds, max_test_clips, seed, category, group)
     tests = test_clips(catalog, category, max_test_clips, seed)
-    pool = catalog.clips if db == "whole" else catalog.select(category=category).clips
     splits = []
     for f in sorted({fold_of[gid[c.key]] for c in tests}):
         test = tuple(c for c in tests if fold_of[gid[c.key]] == f)

@@ -19,6 +19,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from motionprior.data.files import atomic_path
 from motionprior.data.motion import Motion
 from motionprior.viz.compare import joint_positions
 from motionprior.viz.skeleton_plot import (
@@ -429,35 +430,36 @@ def _write_gif(frames: Iterator[np.ndarray], path: Path, fps: float) -> int:
         Image.fromarray(f).quantize(256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
         for f in frames
     ]
-    tmp = path.with_name(path.name + ".part")
-    images[0].save(
-        tmp,
-        format="GIF",
-        save_all=True,
-        append_images=images[1:],
-        duration=gif_durations(len(images), fps),
-        loop=0,
-        disposal=1,
-    )
-    os.replace(tmp, path)  # never leave half a GIF under the real name
+    with atomic_path(path) as tmp:  # never leave half a GIF under the real name
+        images[0].save(
+            tmp,
+            format="GIF",
+            save_all=True,
+            append_images=images[1:],
+            duration=gif_durations(len(images), fps),
+            loop=0,
+            disposal=1,
+        )
     return len(images)
 
 
 def _write_mp4(frames: Iterator[np.ndarray], path: Path, fps: float) -> int:
     import imageio.v2 as imageio
 
-    tmp = path.with_name(path.stem + ".part.mp4")
     n = 0
-    with imageio.get_writer(
-        tmp,
-        format="FFMPEG",
-        mode="I",
-        fps=fps,
-        codec="libx264",
-        quality=7,
-        pixelformat="yuv420p",
-        macro_block_size=1,
-    ) as writer:
+    with (
+        atomic_path(path, ".mp4") as tmp,
+        imageio.get_writer(
+            tmp,
+            format="FFMPEG",
+            mode="I",
+            fps=fps,
+            codec="libx264",
+            quality=7,
+            pixelformat="yuv420p",
+            macro_block_size=1,
+        ) as writer,
+    ):
         for f in frames:
             # yuv420p needs even sides: pad odd ones with a white row / column
             h, w = f.shape[:2]
@@ -465,5 +467,4 @@ def _write_mp4(frames: Iterator[np.ndarray], path: Path, fps: float) -> int:
                 f = np.pad(f, ((0, h % 2), (0, w % 2), (0, 0)), constant_values=255)
             writer.append_data(f)
             n += 1
-    os.replace(tmp, path)
     return n

@@ -13,6 +13,7 @@ import warnings
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from motionprior.data.files import atomic_write
 from motionprior.data.io.errors import MotionFormatError, read_text
 from motionprior.data.io.units import guess_units, longest_chain, unit_scale
 from motionprior.data.motion import Motion
@@ -380,7 +381,4 @@ def save_bvh(motion: Motion, path: str | os.PathLike, units: str | float = "cm")
     values = np.concatenate(cols, axis=1) if cols else np.zeros((T, 0))
     out += ["MOTION", f"Frames: {T}", f"Frame Time: {1.0 / motion.fps:.10g}"]
     out += [fmt(row) for row in values]
-    tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "w", newline="\n") as f:
-        f.write("\n".join(out) + "\n")
-    os.replace(tmp, path)
+    atomic_write(path, "\n".join(out) + "\n")

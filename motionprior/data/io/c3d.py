@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from motionprior.data.files import atomic_path
 from motionprior.data.io.errors import MotionFormatError
 from motionprior.data.io.recording import UNITS, Recording
 
@@ -178,11 +179,6 @@ def write_c3d(
     c.add_parameter("POINT", "X_SCREEN", x_screen.upper())
     c.add_parameter("POINT", "Y_SCREEN", y_screen.upper())
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}.c3d")
-    try:
+    with atomic_path(path, ".c3d") as tmp:
         c.write(str(tmp))
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path

@@ -55,6 +55,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from motionprior.data.files import atomic_path
+
 MAGIC = "motionprior markers v1"
 UNITS: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001}  # metres per unit
 QUAT_TOL = 1e-3  # |norm - 1| accepted for a quaternion (rounding in a text file)
@@ -484,8 +486,7 @@ def write_recording(rec: Recording, path: str | os.PathLike, units: str = "m") -
     pos = rec.positions / scale
     quat = None if rec.rotations is None else rotations_to_quaternions(rec.rotations)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}{ext}")
-    try:
+    with atomic_path(path, ext) as tmp:
         if ext == ".npz":
             arrays = {
                 "format": np.array(MAGIC),
@@ -499,10 +500,6 @@ def write_recording(rec: Recording, path: str | os.PathLike, units: str = "m") -
             np.savez(tmp, **arrays)
         else:
             tmp.write_text(_csv_text(rec, pos, quat, units.lower()), encoding="utf-8")
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
