@@ -29,20 +29,36 @@ bench: install
 
 # The paper's evaluation. Both tables come from one sweep (runs/paper): table2 runs its full18
 # jobs, table3 all of them (full18 for the ratio); finished jobs are skipped on a rerun.
-# The self- and whole-database halves fit disjoint priors, so they run side by side (one
-# thread each, one per core); each half's log goes to runs/paper-<db>.log.
-PAPER := $(VENV)/bin/motionprior-eval experiment=paper eval.progress=false
+# Each target is ONE Hydra multirun whose jobs run in parallel on Hydra's launcher:
+#   LAUNCHER=joblib (default): JOBS processes on this machine, one torch thread each;
+#   LAUNCHER=submitit_slurm: one Slurm job per sweep point (conf/hydra/launcher/*.yaml;
+#     set partition/account with LAUNCHER_ARGS="hydra.launcher.partition=cpu ...");
+#   LAUNCHER=submitit_local: the submitit code path on this machine.
+# Jobs that need the same prior share it (the prior cache fits it once, under a lock file).
+# A sweep's log goes to runs/<sweep>.log.
+LAUNCHER ?= joblib
+JOBS ?= 2
+ifeq ($(LAUNCHER),joblib)
+LAUNCH := hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS)
+else
+LAUNCH := hydra/launcher=$(LAUNCHER)
+endif
+LAUNCHER_ARGS ?=
+PAPER := OMP_NUM_THREADS=1 $(VENV)/bin/motionprior-eval experiment=paper eval.progress=false $(LAUNCH) $(LAUNCHER_ARGS)
 
 table2: install
-	$(MAKE) -j2 paper-full18-self paper-full18-whole
+	@mkdir -p runs
+	$(PAPER) markerset=full18 > runs/paper-full18.log 2>&1
 	$(VENV)/bin/motionprior-tables runs/paper --table 2
 
 table3: install
-	$(MAKE) -j2 paper-all-self paper-all-whole
+	@mkdir -p runs
+	$(PAPER) > runs/paper.log 2>&1
 	$(VENV)/bin/motionprior-tables runs/paper --table 3
 
 # The self-database half with the paper's leave-one-out folds (self-db fits are small).
 table3-loo: install
+	@mkdir -p runs
 	$(PAPER) data.db=self eval.folds=loo hydra.sweep.dir=runs/paper_loo > runs/paper-loo.log 2>&1
 	$(VENV)/bin/motionprior-tables runs/paper_loo --table 3
 
@@ -52,37 +68,23 @@ PAPER4 := prior=fa,ppca,ksubspaces,isotropic,none
 # Stricter: hold out whole sources (capture setups; eval.group=source), one fold per source
 # group. A category of one source has no self database: its cells print n/a.
 table3-source: install
-	$(MAKE) -j2 source-self source-whole
-	$(VENV)/bin/motionprior-tables runs/paper_source --table 3-only
-
-source-%:
 	@mkdir -p runs
-	$(PAPER) $(PAPER4) markerset=sparse6 eval.group=source eval.folds=loo data.db=$* hydra.sweep.dir=runs/paper_source > runs/paper_source-$*.log 2>&1
+	$(PAPER) $(PAPER4) markerset=sparse6 eval.group=source eval.folds=loo hydra.sweep.dir=runs/paper_source > runs/paper_source.log 2>&1
+	$(VENV)/bin/motionprior-tables runs/paper_source --table 3-only
 
 # No oracle skeleton: the solver gets a template body scaled to the markers (same priors as table3).
 table3-template: install
-	$(MAKE) -j2 template-self template-whole
-	$(VENV)/bin/motionprior-tables runs/paper_template --table 3-only
-
-template-%:
 	@mkdir -p runs
-	$(PAPER) $(PAPER4) markerset=sparse6 eval.skeleton=template data.db=$* hydra.sweep.dir=runs/paper_template > runs/paper_template-$*.log 2>&1
+	$(PAPER) $(PAPER4) markerset=sparse6 eval.skeleton=template hydra.sweep.dir=runs/paper_template > runs/paper_template.log 2>&1
+	$(VENV)/bin/motionprior-tables runs/paper_template --table 3-only
 
 # Every job's splits.json for the paper grid, nothing loaded or fitted (seconds).
 splits: install
 	$(PAPER) eval.dry_run=true hydra.sweep.dir=runs/paper_splits
 
-paper-full18-%:
-	@mkdir -p runs
-	$(PAPER) markerset=full18 data.db=$* > runs/paper-$*.log 2>&1
-
-paper-all-%:
-	@mkdir -p runs
-	$(PAPER) data.db=$* > runs/paper-$*.log 2>&1
-
-# Same pipeline, small subset (CI).
+# Same pipeline, small subset (CI), through the same launcher.
 smoke: install
-	$(VENV)/bin/motionprior-eval experiment=smoke eval.progress=false
+	OMP_NUM_THREADS=1 $(VENV)/bin/motionprior-eval experiment=smoke eval.progress=false $(LAUNCH) $(LAUNCHER_ARGS)
 	$(VENV)/bin/motionprior-tables runs/smoke --table 3
 
 # Error against K and d: the low-rank priors over K x d, isotropic (no d) over K alone.

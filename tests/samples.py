@@ -25,3 +25,19 @@ def one_per_rig(root: Path) -> list[Clip]:
         if c.skeleton not in best or c.frames < best[c.skeleton].frames:
             best[c.skeleton] = c
     return [best[k] for k in sorted(best)]
+
+
+def quick_prior(data_dir: Path, runs: Path, latent_dim: int = 4, max_iter: int = 30) -> list[str]:
+    """motionprior-reconstruct overrides for a quick prior: FA, K=4, on eight Bandai walks at
+    30 Hz, cached under `runs`, no progress bars."""
+    return [
+        f"data.root={data_dir}",
+        "data.fps=30",
+        "train.skeleton=bandai-bvh",
+        "train.limit=8",
+        "prior.n_components=4",
+        f"prior.latent_dim={latent_dim}",
+        f"prior.max_iter={max_iter}",
+        f"paths.runs={runs}",
+        "progress=false",
+    ]

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from motionprior.data import download
+from motionprior.data import cmu, download
 from motionprior.data.io import load_motion
 
 SUBJECTS_REL = Path("cyun9601__CMU-MOCAP-Data/data/CMU/asfamc/subjects")
@@ -418,7 +418,7 @@ def test_trial_lists_cover_the_paper_categories() -> None:
     assert list(paper) == ["walking", "jumping", "punching", "golf"]
     for cat, ids in paper.items():
         assert ids and len(set(ids)) == len(ids), cat
-        assert all(download.TRIAL_RE.match(t) for t in ids), cat
+        assert all(cmu.TRIAL_RE.match(t) for t in ids), cat
     assert {"02_01", "02_02", "07_01"} <= set(paper["walking"])
     assert {"13_32", "13_39", "13_40", "13_41", "16_01"} <= set(paper["jumping"])
     assert {
@@ -462,7 +462,7 @@ def test_unquoted_ids_in_the_yaml_are_caught(
 ) -> None:
     # Bare 13_32 is the YAML 1.1 integer 1332: the loader must refuse it, not fetch 1332.
     (tmp_path / download.TRIAL_LISTS_RESOURCE).write_text("paper:\n  jumping: [13_32]\n")
-    monkeypatch.setattr(download.importlib.resources, "files", lambda package: tmp_path)
+    monkeypatch.setattr(cmu.importlib.resources, "files", lambda package: tmp_path)
     with pytest.raises(ValueError, match="1332 is not a trial id"):
         download.trial_lists()
 

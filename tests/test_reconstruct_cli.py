@@ -23,6 +23,7 @@ from motionprior.data.rigs import load_rig
 from motionprior.recon.markers import load_markerset
 from motionprior.reconstruct import reconstruct as run
 from motionprior.viz import joint_positions
+from tests.samples import quick_prior
 
 REPO = Path(__file__).resolve().parents[1]
 # a held-out Bandai walk (the prior trains on the first eight other Bandai walks)
@@ -44,18 +45,8 @@ def runs(tmp_path_factory) -> Path:
 
 
 def small_prior(data_dir: Path, runs: Path) -> list[str]:
-    """Overrides for a quick prior: FA, K=4, on eight Bandai walks at 30 Hz."""
-    return [
-        f"data.root={data_dir}",
-        "data.fps=30",
-        "train.skeleton=bandai-bvh",
-        "train.limit=8",
-        "prior.n_components=4",
-        "prior.latent_dim=4",
-        "prior.max_iter=30",
-        f"paths.runs={runs}",
-        "progress=false",
-    ]
+    """Overrides for a quick prior: FA, K=4, d=4, on eight Bandai walks at 30 Hz."""
+    return quick_prior(data_dir, runs)
 
 
 def env() -> dict:

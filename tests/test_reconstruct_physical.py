@@ -24,6 +24,7 @@ from motionprior.evaluation.corruption import burst_mask
 from motionprior.recon.markers import synthesize_markers
 from motionprior.recon.physical_markers import load_physical_markerset
 from motionprior.reconstruct import reconstruct as run
+from tests.samples import quick_prior
 
 HELD_OUT = (
     "BandaiNamcoResearchInc__Bandai-Namco-Research-Motiondataset/"
@@ -34,16 +35,8 @@ HELD_OUT = (
 def overrides(data_dir: Path, runs: Path, tmp: Path) -> list[str]:
     """A quick prior (FA, K=4, d=2, eight Bandai walks at 30 Hz), gn solver."""
     return [
-        f"data.root={data_dir}",
-        "data.fps=30",
-        "train.skeleton=bandai-bvh",
-        "train.limit=8",
-        "prior.n_components=4",
-        "prior.latent_dim=2",
-        "prior.max_iter=20",
+        *quick_prior(data_dir, runs, latent_dim=2, max_iter=20),
         "recon=gn",
-        f"paths.runs={runs}",
-        "progress=false",
         f"out={tmp / 'out'}",
         "calibration_frames=30",
         "calibration_rounds=2",

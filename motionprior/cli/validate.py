@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import shutil
 import sys
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -34,6 +35,11 @@ __all__ = [
     "hydra_run_dir",
     "remove_run_dir",
 ]
+
+# conf/hydra/launcher/{joblib,submitit_local,submitit_slurm}.yaml are complete launcher configs
+# under the plugins' own names, with our defaults: Hydra checks them against the plugins'
+# schemas (what we want) and warns that this matching by name is deprecated
+warnings.filterwarnings("ignore", message=r"(?s).*is validated against ConfigStore schema")
 
 # what Hydra puts in a run directory itself (its configs, the job log)
 _HYDRA_FILES = {".hydra"}

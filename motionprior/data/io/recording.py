@@ -49,110 +49,36 @@ import io
 import math
 import os
 import zipfile
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from motionprior.data.files import atomic_path
+from motionprior.data.io.marker_data import (
+    QUAT_TOL,
+    UNITS,
+    Recording,
+    check_unit_quaternions,
+    normalised,
+    quaternions_to_rotations,
+    rotations_to_quaternions,
+    unit_scale,
+)
+
+__all__ = [
+    "MAGIC",
+    "QUAT_TOL",
+    "UNITS",
+    "Recording",
+    "quaternions_to_rotations",
+    "read_recording",
+    "rotations_to_quaternions",
+    "write_recording",
+]
 
 MAGIC = "motionprior markers v1"
-UNITS: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001}  # metres per unit
-QUAT_TOL = 1e-3  # |norm - 1| accepted for a quaternion (rounding in a text file)
 _POS = ("px", "py", "pz")
 _QUAT = ("qw", "qx", "qy", "qz")
-
-
-@dataclass
-class Recording:
-    """T frames of M named markers.
-
-    positions: (T, M, 3) metres in the world (Y up), NaN where a sample is missing.
-    rotations: (T, M, 3, 3) marker orientations (marker frame -> world), NaN where missing;
-               None for a position-only recording.
-    names:     M unique marker names.
-    fps:       frames per second.
-    """
-
-    positions: np.ndarray
-    rotations: np.ndarray | None
-    names: list[str]
-    fps: float
-
-    def __post_init__(self) -> None:
-        self.positions = np.asarray(self.positions, dtype=np.float64)
-        self.names = [str(n) for n in self.names]
-        if self.positions.ndim != 3 or self.positions.shape[2] != 3:
-            raise ValueError(f"positions must be (T, M, 3), got {self.positions.shape}")
-        T, M = self.positions.shape[:2]
-        if len(self.names) != M:
-            raise ValueError(f"{len(self.names)} names for {M} markers")
-        if len(set(self.names)) != M:
-            raise ValueError(f"marker names are not unique: {self.names}")
-        if self.rotations is not None:
-            self.rotations = np.asarray(self.rotations, dtype=np.float64)
-            if self.rotations.shape != (T, M, 3, 3):
-                raise ValueError(f"rotations must be ({T}, {M}, 3, 3), got {self.rotations.shape}")
-        self.fps = float(self.fps)
-        if not (math.isfinite(self.fps) and self.fps > 0):
-            raise ValueError(f"fps must be positive, got {self.fps}")
-
-    @property
-    def num_frames(self) -> int:
-        return self.positions.shape[0]
-
-    @property
-    def num_markers(self) -> int:
-        return self.positions.shape[1]
-
-    def missing(self) -> np.ndarray:
-        """(T, M) bool: samples whose position (or, if any, orientation) is missing."""
-        miss = ~np.isfinite(self.positions).all(-1)
-        if self.rotations is not None:
-            miss |= ~np.isfinite(self.rotations).all((-1, -2))
-        return miss
-
-    def select(self, names: list[str]) -> Recording:
-        """The recording with its markers in the order of `names` (all must be present)."""
-        absent = [n for n in names if n not in self.names]
-        if absent:
-            raise KeyError(f"recording has no marker(s) {absent}")
-        idx = [self.names.index(n) for n in names]
-        rot = None if self.rotations is None else self.rotations[:, idx]
-        return Recording(self.positions[:, idx], rot, list(names), self.fps)
-
-
-# -- conversions ---------------------------------------------------------------------------
-
-
-def quaternions_to_rotations(quat: np.ndarray) -> np.ndarray:
-    """(..., 4) unit quaternions w, x, y, z (NaN rows allowed) -> (..., 3, 3), NaN kept."""
-    flat = quat.reshape(-1, 4)
-    out = np.full((flat.shape[0], 3, 3), np.nan)
-    ok = np.isfinite(flat).all(-1)
-    if ok.any():
-        out[ok] = Rotation.from_quat(flat[ok][:, [1, 2, 3, 0]]).as_matrix()
-    return out.reshape(*quat.shape[:-1], 3, 3)
-
-
-def rotations_to_quaternions(rot: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotations (NaN allowed) -> (..., 4) quaternions w, x, y, z with w >= 0."""
-    flat = rot.reshape(-1, 3, 3)
-    out = np.full((flat.shape[0], 4), np.nan)
-    ok = np.isfinite(flat).all((-1, -2))
-    if ok.any():
-        xyzw = Rotation.from_matrix(flat[ok]).as_quat()
-        wxyz = xyzw[:, [3, 0, 1, 2]]
-        out[ok] = wxyz * np.where(wxyz[:, :1] < 0, -1.0, 1.0)  # one of the two signs, stably
-    return out.reshape(*rot.shape[:-2], 4)
-
-
-def _unit_scale(units: object, where: str) -> float:
-    u = str(units).strip().lower()
-    if u not in UNITS:
-        raise ValueError(f"{where}: unknown units {units!r} (use one of {list(UNITS)})")
-    return UNITS[u]
 
 
 # -- reading -------------------------------------------------------------------------------
@@ -198,7 +124,7 @@ def _parse_header(path: Path, line: str) -> tuple[float, float]:
         fps = float("nan")
     if not (math.isfinite(fps) and fps > 0):
         raise ValueError(f"{path}:1: fps must be a positive number, got {fields['fps']!r}")
-    return fps, _unit_scale(fields["units"], f"{path}:1")
+    return fps, unit_scale(fields["units"], f"{path}:1")
 
 
 def _parse_columns(path: Path, n: int, cols: list[str]) -> tuple[list[str], bool]:
@@ -311,7 +237,7 @@ def _read_csv(path: Path) -> Recording:
     if with_quat:
         quat = block[..., 3:]
         _check_whole(path, quat, names, "quaternion", _QUAT, per, 3, line_of)
-        _check_unit(
+        check_unit_quaternions(
             quat,
             names,
             lambda t, m: (
@@ -319,7 +245,7 @@ def _read_csv(path: Path) -> Recording:
                 f"({names[m]}.qw-qz), marker {names[m]!r}"
             ),
         )
-        rotations = quaternions_to_rotations(_normalised(quat))
+        rotations = quaternions_to_rotations(normalised(quat))
     return Recording(positions, rotations, names, fps)
 
 
@@ -346,21 +272,6 @@ def _check_whole(
             f"{path}:{line_of[t]}: column {col} ({names[m]}.{suffixes[k]}): {what} of marker "
             f"{names[m]!r} is partly missing (leave all its cells empty, or fill them all)"
         )
-
-
-def _check_unit(quat: np.ndarray, names: list[str], where) -> None:
-    norm = np.linalg.norm(quat, axis=-1)
-    bad = np.isfinite(norm) & (np.abs(norm - 1) > QUAT_TOL)
-    if bad.any():
-        t, m = np.argwhere(bad)[0]
-        raise ValueError(
-            f"{where(t, m)}: quaternion has norm {norm[t, m]:.6g}, not 1 "
-            f"(within {QUAT_TOL:g}); give w, x, y, z of a unit quaternion"
-        )
-
-
-def _normalised(quat: np.ndarray) -> np.ndarray:
-    return quat / np.linalg.norm(quat, axis=-1, keepdims=True)
 
 
 def _read_npz(path: Path) -> Recording:
@@ -421,7 +332,7 @@ def _read_npz(path: Path) -> Recording:
     units = arrays["units"]
     if units.dtype.kind not in "US" or units.size != 1:
         raise ValueError(f"{path}: array 'units' must be one string, got {units.tolist()!r}")
-    scale = _unit_scale(str(units.reshape(()).item()), f"{path}: array 'units'")
+    scale = unit_scale(str(units.reshape(()).item()), f"{path}: array 'units'")
     _check_inf(path, pos, "positions", names)
     _check_whole_samples(path, pos, "positions", names)
     rotations = None
@@ -431,12 +342,12 @@ def _read_npz(path: Path) -> Recording:
             raise ValueError(f"{path}: array 'quaternions' must be ({T}, {M}, 4), got {quat.shape}")
         _check_inf(path, quat, "quaternions", names)
         _check_whole_samples(path, quat, "quaternions", names)
-        _check_unit(
+        check_unit_quaternions(
             quat,
             names,
             lambda t, m: f"{path}: array 'quaternions'[{t}, {m}] (frame {t}, marker {names[m]!r})",
         )
-        rotations = quaternions_to_rotations(_normalised(quat))
+        rotations = quaternions_to_rotations(normalised(quat))
     return Recording(pos * scale, rotations, names, fps)
 
 
@@ -480,7 +391,7 @@ def write_recording(rec: Recording, path: str | os.PathLike, units: str = "m") -
     ext = path.suffix.lower()
     if ext not in (".csv", ".npz"):
         raise ValueError(f"{path}: unknown recording type {ext!r} (expected .csv or .npz)")
-    scale = _unit_scale(units, str(path))
+    scale = unit_scale(units, str(path))
     if any("," in n or "\n" in n or not n.strip() for n in rec.names):
         raise ValueError(f"{path}: marker names must be non-empty and contain no comma or newline")
     pos = rec.positions / scale
