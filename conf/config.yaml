@@ -1,6 +1,8 @@
 # motionprior evaluation job: one prior x category x database x markerset.
 #   motionprior-eval prior=ppca data=golf data.db=whole markerset=full18
 # Sweeps (experiments) live in conf/experiment/; see `make table2`, `make table3`, `make smoke`.
+# A sweep's jobs run side by side with hydra/launcher=joblib (conf/hydra/launcher/), on Slurm
+# with hydra/launcher=submitit_slurm.
 defaults:
   - prior: fa
   - data: walking

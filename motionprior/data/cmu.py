@@ -414,7 +414,8 @@ def verify(jobs: Sequence[FileJob], fetched: set[Path], say: Callable[[str], Non
     An AMC is checked when it or its subject's ASF was fetched now (files that were already
     present were checked by the run that fetched them). Returns failure messages.
     """
-    from motionprior.data.io import MotionFormatError, load_motion, read_asf  # heavy: numpy/scipy
+    # imported here for speed: numpy/scipy only once files were fetched (not for --help)
+    from motionprior.data.io import MotionFormatError, load_motion, read_asf
 
     failures = []
     asfs = {j.subject: j for j in jobs if j.trial is None}

@@ -32,6 +32,8 @@ from motionprior.data import canonical
 from motionprior.data.cache import load_canonical
 from motionprior.data.catalog import Catalog
 from motionprior.data.files import atomic_write
+from motionprior.data.io import save_bvh
+from motionprior.data.motion import Motion
 from motionprior.evaluation.corruption import corrupt_markers
 from motionprior.evaluation.lightning_module import (
     LengthBatches,
@@ -246,9 +248,6 @@ def _write_csvs(out: Path, s: dict) -> None:
 
 
 def _save_bvhs(folder: Path, module: ReconstructionEvaluator) -> None:
-    from motionprior.data.io import save_bvh
-    from motionprior.data.motion import Motion
-
     folder.mkdir(exist_ok=True)
     for item, local, root in module.results:
         ref = item.reference

@@ -148,6 +148,7 @@ class ReconstructionEvaluator(L.LightningModule):
             self.run_hparams, metrics={f"hparams/{k}": v for k, v in headline.items()}
         )
         if self.figures:
+            # imported here for speed: matplotlib only in the jobs that draw (the paper's don't)
             from motionprior.evaluation.figures import log_figures
 
             log_figures(tb, self, video=self.video)

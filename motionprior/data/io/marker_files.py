@@ -11,7 +11,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from motionprior.data.io.c3d import read_c3d
 from motionprior.data.io.recording import Recording, read_recording
+from motionprior.data.io.trc import read_trc
 
 EXTENSIONS = (".csv", ".npz", ".c3d", ".trc")
 
@@ -27,11 +29,7 @@ def read_marker_file(
         return read_recording(path)
     opts = {k: v for k, v in (("units", units), ("up", up)) if v is not None}
     if ext == ".c3d":
-        from motionprior.data.io.c3d import read_c3d
-
         return read_c3d(path, **opts)
     if ext == ".trc":
-        from motionprior.data.io.trc import read_trc
-
         return read_trc(path, **opts)
     raise ValueError(f"{path}: unknown marker file type {ext!r} (expected one of {EXTENSIONS})")
