@@ -21,6 +21,8 @@ template: |
     eval.noise_cm, eval.dropout, eval.burst_frames   corrupt the markers
     eval.threads=N        torch threads (default: torch's)
     data.root=DIR         data root holding catalog.csv (default $$MOTIONPRIOR_DATA or ../shared/data)
+    hydra/launcher=joblib a sweep's jobs side by side (hydra.launcher.n_jobs=2 by default);
+                          submitit_slurm: one Slurm job each (conf/hydra/launcher/)
 
   Writes metrics.json, per_joint.csv, per_clip.csv and TensorBoard events (tb/) into
   runs/single/<overrides>/ (a sweep: hydra.sweep.dir), and prints the error and the folder.
