@@ -33,13 +33,16 @@ bench: install
 #   LAUNCHER=joblib (default): JOBS processes on this machine, one torch thread each;
 #   LAUNCHER=submitit_slurm: one Slurm job per sweep point (conf/hydra/launcher/*.yaml;
 #     set partition/account with LAUNCHER_ARGS="hydra.launcher.partition=cpu ...");
-#   LAUNCHER=submitit_local: the submitit code path on this machine.
+#   LAUNCHER=submitit_local: the submitit code path on this machine, JOBS at a time.
 # Jobs that need the same prior share it (the prior cache fits it once, under a lock file).
 # A sweep's log goes to runs/<sweep>.log.
 LAUNCHER ?= joblib
 JOBS ?= 2
 ifeq ($(LAUNCHER),joblib)
 LAUNCH := hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS)
+else ifeq ($(LAUNCHER),submitit_local)
+# submitit's local executor starts every job it is given at once: JOBS at a time
+LAUNCH := hydra/launcher=submitit_local hydra.sweeper.max_batch_size=$(JOBS)
 else
 LAUNCH := hydra/launcher=$(LAUNCHER)
 endif
