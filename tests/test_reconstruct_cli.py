@@ -15,14 +15,15 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 
-from motionprior.cli.reconstruct import run
 from motionprior.data.io import load_motion
 from motionprior.data.io.recording import Recording, read_recording, write_recording
 from motionprior.data.paths import config_dir
 from motionprior.data.retarget import build_tpose, to_canonical
 from motionprior.data.rigs import load_rig
 from motionprior.recon.markers import load_markerset
+from motionprior.reconstruct import reconstruct as run
 from motionprior.viz import joint_positions
+from tests.samples import quick_prior
 
 REPO = Path(__file__).resolve().parents[1]
 # a held-out Bandai walk (the prior trains on the first eight other Bandai walks)
@@ -44,18 +45,8 @@ def runs(tmp_path_factory) -> Path:
 
 
 def small_prior(data_dir: Path, runs: Path) -> list[str]:
-    """Overrides for a quick prior: FA, K=4, on eight Bandai walks at 30 Hz."""
-    return [
-        f"data.root={data_dir}",
-        "data.fps=30",
-        "train.skeleton=bandai-bvh",
-        "train.limit=8",
-        "prior.n_components=4",
-        "prior.latent_dim=4",
-        "prior.max_iter=30",
-        f"paths.runs={runs}",
-        "progress=false",
-    ]
+    """Overrides for a quick prior: FA, K=4, d=4, on eight Bandai walks at 30 Hz."""
+    return quick_prior(data_dir, runs)
 
 
 def env() -> dict:
@@ -299,7 +290,7 @@ def test_bad_inputs_exit_with_one_line(data_dir, runs, tmp_path):
 
 def test_bad_inputs_raise_input_errors(data_dir, runs, tmp_path):
     """run(cfg): every other bad input is an InputError (what main() prints in one line)."""
-    from motionprior.cli.reconstruct import InputError
+    from motionprior.errors import InputError
 
     f = bad_files(tmp_path)
     rec = tmp_path / "ok.csv"

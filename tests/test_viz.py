@@ -14,6 +14,7 @@ import pytest
 from matplotlib.colors import to_rgb
 from scipy.spatial.transform import Rotation
 
+from motionprior.cli.view import main as view_main
 from motionprior.data.catalog import Catalog
 from motionprior.data.io import save_bvh
 from motionprior.recon.markers import load_markerset, synthesize_markers
@@ -33,7 +34,6 @@ from motionprior.viz import (
     render_frames,
     to_video_tensor,
 )
-from motionprior.viz.cli import main as view_main
 from motionprior.viz.skeleton_plot import MARKER_COLOR, error_cmap
 
 
@@ -380,7 +380,7 @@ def test_cli_retargets_two_rigs_to_the_canonical_body(tmp_path, data_dir, capsys
     """A native CMU BVH against a canonical-body reconstruction.bvh: both are put on the
     canonical body for the user (no 'share no joint names' error), and the same motion is
     0 cm off; the colour scale is the one reconstruction.gif uses."""
-    from motionprior.cli.reconstruct import load_motion_file
+    from motionprior.inputs import load_motion_file
     from motionprior.viz.animate import ERROR_MAX_CM
     from tests.samples import SMALL_BVH
 

@@ -31,7 +31,9 @@ from torch.utils.data import DataLoader
 from motionprior.data import canonical
 from motionprior.data.cache import load_canonical
 from motionprior.data.catalog import Catalog
-from motionprior.data.template import template_skeleton
+from motionprior.data.files import atomic_write
+from motionprior.data.io import save_bvh
+from motionprior.data.motion import Motion
 from motionprior.evaluation.corruption import corrupt_markers
 from motionprior.evaluation.lightning_module import (
     LengthBatches,
@@ -50,15 +52,10 @@ from motionprior.evaluation.protocol import (
 from motionprior.features import PoseFeaturizer
 from motionprior.recon.markers import markerset_from_dict, synthesize_markers
 from motionprior.recon.reconstructor import ReconConfig, Reconstructor
+from motionprior.recon.template import template_skeleton
 
 log = logging.getLogger(__name__)
 DONE = "metrics.json"
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def prior_config(cfg: DictConfig) -> dict | None:
@@ -119,7 +116,7 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
         return json.loads(done.read_text())
     t_start = time.perf_counter()
     torch.set_num_threads(int(cfg.eval.threads) if cfg.eval.threads else torch.get_num_threads())
-    _atomic_write(out / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    atomic_write(out / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     cat = Catalog.read(cfg.data.root, cfg.data.catalog)
     cache = Path(cfg.paths.cache)
     hparams = job_hparams(cfg)
@@ -128,13 +125,13 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
     except TooFewTrainingTakes as e:
         # the cell has no answer under this protocol: say so in the table, not a crash
         skipped = {"job": hparams, "skipped": str(e), "joints": list(canonical.JOINTS[1:])}
-        _atomic_write(out / "splits.json", json.dumps({"folds": [], "skipped": str(e)}))
+        atomic_write(out / "splits.json", json.dumps({"folds": [], "skipped": str(e)}))
         if not cfg.eval.dry_run:
-            _atomic_write(done, json.dumps(skipped, indent=1))
+            atomic_write(done, json.dumps(skipped, indent=1))
         print(f"skipped: {e}")
         return skipped
     check_disjoint(splits)
-    _atomic_write(
+    atomic_write(
         out / "splits.json",
         json.dumps({"group": cfg.eval.group, "folds": [s.as_dict() for s in splits]}, indent=1),
     )
@@ -233,7 +230,7 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
     _write_csvs(out, s)
     if cfg.eval.save_bvh:
         _save_bvhs(out / "bvh", module)
-    _atomic_write(done, json.dumps(s, indent=1))
+    atomic_write(done, json.dumps(s, indent=1))
     return s
 
 
@@ -251,9 +248,6 @@ def _write_csvs(out: Path, s: dict) -> None:
 
 
 def _save_bvhs(folder: Path, module: ReconstructionEvaluator) -> None:
-    from motionprior.data.io import save_bvh
-    from motionprior.data.motion import Motion
-
     folder.mkdir(exist_ok=True)
     for item, local, root in module.results:
         ref = item.reference
