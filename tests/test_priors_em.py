@@ -60,7 +60,8 @@ def test_same_seed_gives_identical_fit(name, windows):
 
 @pytest.mark.parametrize("name", ["fa", "full", "ksubspaces"])
 def test_chunking_does_not_change_the_fit(name, windows):
-    kw = {"n_components": 3, "latent_dim": 3, "max_iter": 4, "tol": 0.0}
+    # float64 passes: the chunk size only reorders float64 sums (float32 rounding would differ)
+    kw = {"n_components": 3, "latent_dim": 3, "max_iter": 4, "tol": 0.0, "precision": "float64"}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         a = build_prior(name, **kw).fit(windows)
@@ -89,8 +90,9 @@ def test_on_iteration_callback_and_progress_bar(windows, capsys):
     prior = build_prior("ppca", n_components=2, latent_dim=2, max_iter=50).fit(
         windows, verbose=True, on_iteration=lambda it, v: seen.append((it, v))
     )
-    assert [it for it, _ in seen] == list(range(len(prior.history)))
-    assert [v for _, v in seen] == prior.history
+    # a pass re-scored in float64 (mixed precision) is reported again: the last report counts
+    assert sorted({it for it, _ in seen}) == list(range(len(prior.history)))
+    assert [dict(seen)[it] for it in range(len(prior.history))] == prior.history
     err = capsys.readouterr().err
     assert "fit ppca" in err and "loglik" in err
 
@@ -124,3 +126,18 @@ def test_nested_constraints_order_the_training_likelihood(source, windows, data_
         print(f"  {name:<11} {v:10.3f}")
     assert ll["full"] >= ll["fa"] >= ll["ppca"] >= ll["isotropic"]
     assert ll["fa"] >= ll["diag"] >= ll["isotropic"]
+
+
+@pytest.mark.parametrize("name", ["fa", "ppca", "diag", "full"])
+def test_mixed_precision_reaches_the_float64_fit(name, windows):
+    """float32 E-steps while harmless, float64 after: the same fixed point as an all-float64
+    fit from the same start (real windows, the tables' reg_covar), to the tolerance."""
+    kw = {"n_components": 4, "latent_dim": 3, "reg_covar": 3e-2, "tol": 1e-9, "max_iter": 500}
+    a = build_prior(name, precision="float64", **kw).fit(windows)
+    b = build_prior(name, **kw).fit(windows)
+    assert a.converged_ and b.converged_
+    print(f"\n{name}: float64 {a.train_loglik_:.9f} mixed {b.train_loglik_:.9f}")
+    assert b.train_loglik_ == pytest.approx(a.train_loglik_, rel=1e-7)
+    assert b.train_loglik_ == pytest.approx(b.score(windows), rel=1e-12)
+    torch.testing.assert_close(b.means, a.means, rtol=0, atol=1e-3)
+    torch.testing.assert_close(b.log_prob(windows), a.log_prob(windows), rtol=1e-5, atol=1e-4)

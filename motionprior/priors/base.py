@@ -9,6 +9,14 @@ generic density API (log_prob, responsibilities, score, bic, sample, save).
 
 Fitted parameters live in float64 buffers. `log_prob` works in the input's dtype and device by
 casting derived quantities once per (dtype, device) and caching them.
+
+Precision of the fit (`precision="mixed"`, the default): the E-steps (the (n, K ...) GEMMs that
+are nearly all of an iteration's cost) run in float32 while that is harmless -- every float32
+pass also scores its first chunk in float64, and as soon as the float32 rounding error of the
+mean log-likelihood is not 1000x under the change between passes, that pass is redone in
+float64 and every later one stays float64. So early, large EM steps take float32's speed and
+the convergence test and the fixed point are float64's. Sufficient statistics are accumulated
+and every M-step is solved in float64. `precision="float64"` runs every pass in float64.
 """
 
 from __future__ import annotations
@@ -45,6 +53,9 @@ F64 = torch.float64
 LOG_2PI = math.log(2.0 * math.pi)
 Stats = dict[str, torch.Tensor]
 Cache = dict[str, torch.Tensor]
+PRECISIONS = ("mixed", "float64")
+#: a float32 pass is kept when its rounding error is this far under the change it measures
+F32_MARGIN = 1e-3
 
 
 def _log_floor(dtype: torch.dtype) -> float:
@@ -94,7 +105,8 @@ class MixturePrior(nn.Module):
     variance (eigenvalue for `full`); tol, on the relative change of history; max_iter (0 = the
     k-means initialisation only); seed (k-means++ and subsampling); chunk_size (rows per
     E-step chunk, default ~8 MB of intermediates); kmeans_iter (Lloyd steps after k-means++);
-    init_max_points (rows the initialisation uses at most).
+    init_max_points (rows the initialisation uses at most); precision, "mixed" (float32
+    E-steps while harmless, see the module docstring) or "float64".
     """
 
     name: ClassVar[str] = ""
@@ -116,6 +128,7 @@ class MixturePrior(nn.Module):
         chunk_size: int | None = None,
         kmeans_iter: int = 10,
         init_max_points: int = 100_000,
+        precision: str = "mixed",
     ) -> None:
         super().__init__()
         if not (isinstance(n_components, int) and n_components >= 1):
@@ -132,6 +145,8 @@ class MixturePrior(nn.Module):
             raise ValueError(f"kmeans_iter must be an int >= 0, got {kmeans_iter!r}")
         if not (isinstance(init_max_points, int) and init_max_points >= 1):
             raise ValueError(f"init_max_points must be a positive int, got {init_max_points!r}")
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
         self.n_components = n_components
         self.reg_covar = float(reg_covar)
         self.tol = float(tol)
@@ -140,6 +155,7 @@ class MixturePrior(nn.Module):
         self.chunk_size = chunk_size
         self.kmeans_iter = kmeans_iter
         self.init_max_points = init_max_points
+        self.precision = precision
         for name in ("weights_", "means_", "shift_", *self.param_names):
             self.register_buffer(name, torch.empty(0, dtype=F64))
         self.history: list[float] = []
@@ -160,6 +176,7 @@ class MixturePrior(nn.Module):
             "chunk_size": self.chunk_size,
             "kmeans_iter": self.kmeans_iter,
             "init_max_points": self.init_max_points,
+            "precision": self.precision,
         }
 
     def extra_repr(self) -> str:
@@ -429,7 +446,8 @@ class MixturePrior(nn.Module):
         value is the mean log-likelihood (k-subspaces: its mean squared residual). Afterwards
         `history` holds those values, `n_iter_` the EM iterations run, `converged_` whether the
         relative change fell under tol, and `train_loglik_` the training mean log-likelihood of
-        the final parameters (for every family, k-subspaces included).
+        the final parameters in float64 (for every family, k-subspaces included). Under mixed
+        precision the pass where float32 stops is re-scored in float64 and reported again.
         """
         X = as_data(X)
         n, d = X.shape
@@ -442,12 +460,24 @@ class MixturePrior(nn.Module):
         self._initialize(X, summary, gen, means_init, chunk)
         self.history, self.converged_ = [], False
         self._reseeded: set[int] = set()
-        value, stats, worst = self._pass(X, chunk)
+        self._dtype = torch.float32 if self.precision == "mixed" else F64
+        value, stats, worst = self._checked_pass(X, chunk, None)
         self._record(0, value, on_iteration)
         bar = tqdm(total=self.max_iter, desc=f"fit {self.name}", disable=not verbose, leave=False)
         for it in range(1, self.max_iter + 1):
+            before = (dict(self._buffers), set(self._reseeded))  # _set replaces, never mutates
             reseeded = self._update(stats, worst, X)
-            new, stats, worst = self._pass(X, chunk)
+            new, stats, worst = self._checked_pass(X, chunk, value)
+            if self._switched:  # score the previous parameters in float64 too, then step again
+                self._buffers.update(before[0])
+                self._reseeded = before[1]
+                self._cache.clear()
+                value, stats, worst, _ = self._pass(X, chunk, F64)
+                self.history[-1] = value
+                if on_iteration is not None:  # reported again, now in float64
+                    on_iteration(it - 1, value)
+                reseeded = self._update(stats, worst, X)
+                new, stats, worst, _ = self._pass(X, chunk, F64)
             self._record(it, new, on_iteration)
             bar.update(1)
             bar.set_postfix({"loglik" if self.maximize else "residual": f"{new:.6g}"})
@@ -466,11 +496,26 @@ class MixturePrior(nn.Module):
                 stacklevel=2,
             )
         self._finish(stats, n)
-        if self.maximize:
+        if self.maximize and self._dtype == F64:
             self.train_loglik_ = self.history[-1]
-        else:  # history is another objective: score the final density once
+        else:  # history is another objective, or float32's: score the final density in float64
             self.train_loglik_ = self._pass_loglik(X, chunk)
         return self
+
+    def _checked_pass(self, X: torch.Tensor, chunk: int, previous: float | None) -> tuple:
+        """One E-step. The first (previous=None, the initialisation's score) is float64; a later
+        one runs in the current precision, and a float32 pass whose rounding error (per row, from
+        its first chunk scored in both precisions) is not F32_MARGIN under the change from
+        `previous` ends float32: it is flagged (`_switched`) so that fit re-scores the previous
+        parameters in float64 before stepping on, and every later pass is float64."""
+        self._switched = False
+        if previous is None:
+            return self._pass(X, chunk, F64)[:3]
+        value, stats, worst, err = self._pass(X, chunk, self._dtype)
+        if self._dtype != F64 and not err <= F32_MARGIN * abs(value - previous):
+            self._dtype = F64
+            self._switched = True
+        return value, stats, worst
 
     def _pass_loglik(self, X: torch.Tensor, chunk: int) -> float:
         c = self._cached(F64, X.device)
@@ -526,20 +571,30 @@ class MixturePrior(nn.Module):
         self._set(means_=moments.means + self.shift_ if means_init is None else means_init)
         self._update_weights(moments.counts * (n / sub.shape[0]), n)
 
-    def _pass(self, X: torch.Tensor, chunk: int) -> tuple[float, Stats, _Worst]:
-        """One E-step over X in chunks: (mean log-likelihood, float64 statistics, worst rows)."""
-        c = self._cached(F64, X.device)
+    def _pass(
+        self, X: torch.Tensor, chunk: int, dtype: torch.dtype = F64
+    ) -> tuple[float, Stats, _Worst, float]:
+        """One E-step over X in chunks, computed in `dtype`: (mean log-likelihood, float64
+        statistics, worst rows, rounding error of the mean per row: 0 in float64, else the
+        first chunk's mean |float32 - float64| log-likelihood)."""
+        c64 = self._cached(F64, X.device)
+        c = self._cached(dtype, X.device)
         stats = self._new_stats(X.shape[1], X.device)
         total = torch.zeros((), dtype=F64, device=X.device)
         worst = _Worst(self.n_components)
+        err = 0.0
         for sl in chunks(X.shape[0], chunk):
-            x = X[sl].to(F64) - c["shift"]
+            x = (X[sl] - c64["shift"]).to(dtype)  # centred in float64, then cast
             lpk, extra = self._component_log_prob(x, c)
             lse, resp = _normalize(lpk + c["log_weights"])
             self._accumulate(stats, x, resp, extra, c)
-            total += lse.sum()
+            total += lse.sum(dtype=F64)
             worst.update(-lse, sl.start)
-        return float(total) / X.shape[0], stats, worst
+            if dtype != F64 and sl.start == 0:
+                x64 = X[sl].to(F64) - c64["shift"]
+                ref = _normalize(self._component_log_prob(x64, c64)[0] + c64["log_weights"])[0]
+                err = float((lse.to(F64) - ref).abs().mean())
+        return float(total) / X.shape[0], stats, worst, err
 
     def _update(self, stats: Stats, worst: _Worst, X: torch.Tensor) -> bool:
         """M-step, then re-seed empty/collapsed components; returns whether any was re-seeded."""

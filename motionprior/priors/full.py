@@ -49,7 +49,8 @@ class FullPrior(MixturePrior):
         # one (n, D) x (D, D) GEMM per component on centred rows (centring per component keeps
         # float32 evaluation accurate; batching all K would need an (n, K, D) tensor)
         maha = [
-            (((x - mu) @ p) ** 2).sum(1) for mu, p in zip(c["means_c"], c["prec_chol"], strict=True)
+            ((x - mu) @ p).square().sum(1)
+            for mu, p in zip(c["means_c"], c["prec_chol"], strict=True)
         ]
         return -0.5 * (torch.stack(maha, 1) + c["const"]), None
 

@@ -36,13 +36,19 @@ def _draw(weights: torch.Tensor, gen: torch.Generator) -> int:
     )
 
 
+def _sq_dist_to(X: torch.Tensor, c: torch.Tensor, chunk: int = 4096) -> torch.Tensor:
+    """(n,) exact squared distances |x - c|^2 (differences, so duplicates give exactly 0), in
+    row chunks: a cache-sized temporary instead of a fresh (n, D) one per call."""
+    return torch.cat([(X[sl] - c).square_().sum(1) for sl in chunks(X.shape[0], chunk)])
+
+
 def kmeans_plusplus(X: torch.Tensor, k: int, gen: torch.Generator) -> tuple[torch.Tensor, bool]:
     """k-means++ seeds (Arthur & Vassilvitskii 2007): (k, D) rows of X, and whether X ran out of
     distinct points (every remaining squared distance was 0, so later seeds are drawn uniformly)."""
     n = X.shape[0]
     first = int(torch.randint(n, (), generator=gen))
     centres = [X[first]]
-    d2 = ((X - X[first]) ** 2).sum(1)
+    d2 = _sq_dist_to(X, X[first])
     exhausted = False
     for _ in range(1, k):
         if float(d2.sum()) > 0.0:
@@ -51,7 +57,7 @@ def kmeans_plusplus(X: torch.Tensor, k: int, gen: torch.Generator) -> tuple[torc
             exhausted = True
             i = int(torch.randint(n, (), generator=gen))
         centres.append(X[i])
-        d2 = torch.minimum(d2, ((X - X[i]) ** 2).sum(1))
+        d2 = torch.minimum(d2, _sq_dist_to(X, X[i]))
     return torch.stack(centres), exhausted
 
 

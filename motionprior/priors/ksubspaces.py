@@ -88,7 +88,10 @@ class KSubspacesPrior(LowRankMixture):
         return (dist2 - inner).clamp_min(0.0), inner
 
     # ------------------------------------------------------------------ hard-assignment pass
-    def _pass(self, X: torch.Tensor, chunk: int) -> tuple[float, Stats, _Worst]:
+    def _pass(
+        self, X: torch.Tensor, chunk: int, dtype: torch.dtype = F64
+    ) -> tuple[float, Stats, _Worst, float]:
+        # hard assignments in float64 whatever `dtype` (they are cheap; no rounding error to report)
         k = self.n_components
         n, d_x = X.shape
         c = self._subspace_cache()
@@ -115,7 +118,7 @@ class KSubspacesPrior(LowRankMixture):
                 xc = x[a == j] - mt[j]  # about the current mean: no cancellation
                 s["scatter"][j] += xc.T @ xc
             worst.update(r, sl.start)
-        return float(s["resid"]) / n, s, worst
+        return float(s["resid"]) / n, s, worst, 0.0
 
     def _m_step(self, s: Stats, c: Cache, active: torch.Tensor) -> None:
         d = self.latent_dim

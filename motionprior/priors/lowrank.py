@@ -97,8 +97,7 @@ class LowRankMixture(MixturePrior):
         else:
             sq = x * x
             maha = torch.addmm(y[:, :k], sq, c["prec_t"])
-        for j in range(d):  # minus the Woodbury correction |G_k^T r|^2
-            maha = maha.addcmul(pc[:, j], pc[:, j], value=-1.0)
+        maha = maha - (pc * pc).sum(1)  # minus the Woodbury correction |G_k^T r|^2
         return -0.5 * maha, (pc, sq)
 
     # ------------------------------------------------------------------ EM statistics
@@ -116,14 +115,15 @@ class LowRankMixture(MixturePrior):
     def _accumulate(
         self, s: Stats, x: torch.Tensor, resp: torch.Tensor, extra: Any, c: Cache
     ) -> None:
-        s["counts"] += resp.sum(0)
         pc, sq = extra
         n, d, k = pc.shape
-        ez = torch.bmm(pc.permute(2, 0, 1), c["c_inv"])  # (K, n, d) posterior means E[z | x, k]
+        # posterior means E[z | x, k] = C_k^-T pc: one bmm over K on a contiguous (K, n, d) copy
+        ez = torch.bmm(pc.permute(2, 0, 1).contiguous(), c["c_inv"])  # (K, n, d)
         rez = ez * resp.T[:, :, None]
-        w = torch.empty(n, k * (d + 1), dtype=F64, device=x.device)
+        w = torch.empty(n, k * (d + 1), dtype=x.dtype, device=x.device)
         w[:, :k] = resp
         w[:, k:].view(n, k, d).copy_(rez.transpose(0, 1))
+        s["counts"] += resp.sum(0)
         s["sx"] += x.T @ w  # one GEMM for the means and the cross moments of all components
         s["sz"] += rez.sum(1)
         s["szz"] += torch.bmm(rez.transpose(1, 2), ez)
@@ -137,11 +137,12 @@ class LowRankMixture(MixturePrior):
         nk = s["counts"]
         d_x = s["sx"].shape[0]
         s1 = s["sx"][:, :k].T
-        sxz = s["sx"][:, k:].view(d_x, k, d).permute(1, 0, 2)
+        sxz = s["sx"][:, k:].view(d_x, k, d).permute(1, 0, 2)  # (K, D, d)
+        sz = s["sz"]
         a = torch.zeros(k, d + 1, d + 1, dtype=F64, device=nk.device)
         a[:, :d, :d] = nk[:, None, None] * c["m_inv"] + s["szz"]
-        a[:, :d, d] = s["sz"]
-        a[:, d, :d] = s["sz"]
+        a[:, :d, d] = sz
+        a[:, d, :d] = sz
         a[:, d, d] = nk
         a[~active] = torch.eye(d + 1, dtype=F64, device=nk.device)
         b = torch.cat([sxz, s1[:, :, None]], 2)  # (K, D, d+1) = sum r x E[z~]^T
