@@ -12,6 +12,7 @@ from motionprior.priors.base import MixturePrior
 from motionprior.priors.diag import DiagonalPrior
 from motionprior.priors.fa import FactorAnalyzerPrior
 from motionprior.priors.full import FullPrior
+from motionprior.priors.inputs import ConvergenceWarning, PriorWarning
 from motionprior.priors.io import load_prior, save_prior
 from motionprior.priors.isotropic import IsotropicPrior
 from motionprior.priors.ksubspaces import KSubspacesPrior
@@ -19,7 +20,6 @@ from motionprior.priors.lowrank import LowRankMixture
 from motionprior.priors.ppca import PPCAPrior
 from motionprior.priors.registry import PRIORS, REGISTRY, build_prior
 from motionprior.priors.selection import best, format_table, select_model
-from motionprior.priors.validation import ConvergenceWarning, PriorWarning
 
 __all__ = [
     "PRIORS",

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import torch
 
-from motionprior.priors.validation import chunks
+from motionprior.priors.inputs import chunks
 
 
 def sq_dist(X: torch.Tensor, C: torch.Tensor) -> torch.Tensor:

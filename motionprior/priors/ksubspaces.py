@@ -17,10 +17,11 @@ from typing import Any
 
 import torch
 
-from motionprior.priors.base import F64, Cache, Stats, _Worst
+from motionprior.priors.base import F64, Cache, Stats
+from motionprior.priors.em import _Worst
+from motionprior.priors.inputs import chunks
 from motionprior.priors.kmeans import ClusterMoments
 from motionprior.priors.lowrank import LowRankMixture
-from motionprior.priors.validation import chunks
 
 
 class KSubspacesPrior(LowRankMixture):

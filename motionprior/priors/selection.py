@@ -10,8 +10,8 @@ from typing import Any
 
 import torch
 
+from motionprior.priors.inputs import ConvergenceWarning
 from motionprior.priors.registry import build_prior
-from motionprior.priors.validation import ConvergenceWarning
 
 
 def select_model(

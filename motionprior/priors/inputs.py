@@ -1,4 +1,5 @@
-"""Input checks shared by the priors: shapes, finiteness, and a one-pass summary of the data."""
+"""Checks on what the priors are given and one-pass data summaries: shapes and finiteness of X,
+column index sets, row chunks, and the warnings (PriorWarning, ConvergenceWarning) they raise."""
 
 from __future__ import annotations
 
