@@ -8,6 +8,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from motionprior.data.io import load_motion
+from motionprior.ops import kinematics as kin
 from motionprior.ops.kinematics import ForwardKinematics
 from tests.samples import SMALL_BVH, one_per_rig
 
@@ -90,3 +91,21 @@ def test_bad_shapes_are_refused(data_dir):
     fk = ForwardKinematics(m.skeleton)
     with pytest.raises(ValueError, match="local_rotations"):
         fk(torch.zeros(3), torch.eye(3).expand(5, 3, 3))
+
+
+def test_small_batch_and_level_paths_agree_with_gradients(data_dir):
+    """Batches under SMALL_BATCH take plain autograd, larger ones _LevelFK's analytic backward:
+    same poses and the same gradients (root, rotations, offsets) on a real clip."""
+    m = load_motion(data_dir / "cyun9601__CMU-MOCAP-Data/data/CMU/asfamc/subjects/01/01_01.amc")
+    fk = ForwardKinematics(m.skeleton)
+    n = kin.SMALL_BATCH + 5
+    outs = []
+    for run in (kin._small_batch_fk, kin._LevelFK.apply):
+        root = torch.as_tensor(m.root_positions[:n]).requires_grad_(True)
+        local = torch.as_tensor(m.local_rotations[:n]).requires_grad_(True)
+        off = fk.offsets.clone().requires_grad_(True)
+        pos, rot = run(root, local, off, fk._plan)
+        (pos.square().sum() + (rot * torch.arange(9.0).view(3, 3)).sum()).backward()
+        outs.append((pos, rot, root.grad, local.grad, off.grad))
+    for a, b in zip(*outs, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-10)
