@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 export MOTIONPRIOR_DATA ?= $(abspath ../shared/data)
 
-.PHONY: install test test-fast lint bench smoke table2 table3 table3-loo table3-source table3-template splits sweep-kd robustness clean
+.PHONY: install test test-fast lint bench bench-gpu smoke table2 table3 table3-loo table3-source table3-template splits sweep-kd robustness clean
 
 install: $(VENV)/.installed
 
@@ -26,6 +26,12 @@ lint: install
 
 bench: install
 	$(PY) -m bench
+
+# FK, EM, batched and streamed reconstruction on a CUDA device beside the CPU, then the CUDA
+# correctness tests; both say "no CUDA device" and skip where there is none.
+bench-gpu: install
+	$(PY) -m bench gpu
+	$(PY) -m pytest -q -m cuda
 
 # The paper's evaluation. Both tables come from one sweep (runs/paper): table2 runs its full18
 # jobs, table3 all of them (full18 for the ratio); finished jobs are skipped on a rerun.

@@ -12,7 +12,14 @@ from motionprior.ops import kinematics as kin
 from motionprior.ops.kinematics import ForwardKinematics
 from tests.samples import SMALL_BVH, one_per_rig
 
-DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+CUDA = pytest.param(
+    "cuda",
+    marks=[
+        pytest.mark.cuda,
+        pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device"),
+    ],
+)
+DEVICES = ["cpu", CUDA]  # the CUDA case is reported as skipped where there is no device
 
 
 def scipy_fk(m) -> tuple[np.ndarray, np.ndarray]:
