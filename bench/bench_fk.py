@@ -57,7 +57,8 @@ def main() -> None:
         print(row(label, BATCH / t_fwd, BATCH / t_np, "poses/s", "numpy loop"))
         label = f"forward+backward from rotvecs, {name}, best of 10"
         print(row(label, BATCH / t_fb, None, "poses/s"))
-    print("  target: >= 200,000 poses/s forward (issue 2)")
+    print("  targets (issue 14, float32, 2 threads): >= 1,000,000 poses/s forward, >= 250,000")
+    print("  forward+backward")
 
 
 if __name__ == "__main__":

@@ -3,11 +3,16 @@ beside scikit-learn GaussianMixture (diag, full) on real pose windows, K=50, d=5
 fa.yaml sizes and reg_covar); log_prob throughput beside sklearn score_samples; peak RSS of an fa
 fit on 1.1M synthetic windows (subprocess).
 
-Data: the windows the tables' priors are fitted on (motionprior.evaluation.prior_cache
+Data: windows made as the tables' priors are (motionprior.evaluation.prior_cache
 .training_windows: canonical motions at conf/data/walking.yaml's fps, window m of
-conf/recon/gn.yaml, every train_stride-th window), of every catalog clip (every category: the
-`whole` database), no cap. That is fewer than 100k windows; the figures say how many, and none
-is tiled or jittered.
+conf/recon/gn.yaml) of every catalog clip (every category: the `whole` database). The tables
+take every train_stride-th (4th) window, which gives ~72.5k; to reach issue 14's 100k real
+windows the bench takes every 2nd and draws 100,000 of them at random (seeded). None is tiled
+or jittered; the figures say how many.
+
+Our EM runs at its default precision="mixed" (float32 E-steps while the measured float32 error
+is negligible against the change per iteration, see motionprior/priors/em.py) and, for
+comparison, precision="float64".
 
 Per-iteration times (one M-step + one E-step each, tol=0), one fit each: ours from the gaps
 between on_iteration callbacks, sklearn from its own verbose=2 per-iteration timings (iteration
@@ -46,17 +51,25 @@ FA = conf("prior", "fa")
 K, D_LATENT, REG = FA["n_components"], FA["latent_dim"], FA["reg_covar"]
 
 
-def bench_windows() -> tuple[torch.Tensor, str]:
-    """(N, D) float64 real windows of every catalog clip, made as the tables make them."""
+N_WINDOWS = 100_000
+
+
+def bench_windows(n: int = N_WINDOWS) -> tuple[torch.Tensor, str]:
+    """(n, D) float64 real windows of every catalog clip, made as the tables make them, every
+    2nd window (the tables' stride 4 gives fewer than 100k), n drawn at random."""
     data = conf("data", "walking")
-    fps, stride, m = data["fps"], data["train_stride"], conf("recon", "gn")["window"]
+    fps, stride, m = data["fps"], 2, conf("recon", "gn")["window"]
     cat = Catalog.read(default_data_root())
     motions = load_canonical(cat, cat.clips, fps, CACHE / "motions", progress=False)
     layout = PoseFeaturizer.full(motions[0].skeleton.num_joints)  # the tables' layout
     X = training_windows(motions, layout, window=m, stride=stride)
+    total = X.shape[0]
+    if total > n:
+        X = X[torch.randperm(total, generator=torch.Generator().manual_seed(0))[:n].sort().values]
     what = (
         f"{X.shape[0]:,} real windows (D={X.shape[1]}) of all {len(cat.clips)} catalog clips at "
-        f"{fps} Hz, m={m}, every {stride}th (no more at these settings; none tiled or jittered)"
+        f"{fps} Hz, m={m}, drawn at random from the {total:,} of every {stride}nd window (the "
+        f"tables take every {data['train_stride']}th; none tiled or jittered)"
     )
     return X.contiguous(), what
 
@@ -185,6 +198,7 @@ def main(n_windows: int | None = None, memory: bool = True) -> None:
     priors = {}
     for name in ("fa", "ppca"):
         sec[name], priors[name] = ours_seconds_per_iter(name, X)
+        sec[f"{name}64"] = ours_seconds_per_iter(name, X, precision="float64")[0]
     sec["isotropic"] = ours_seconds_per_iter("isotropic", X)[0]
     sec["full"] = ours_seconds_per_iter("full", X, n_iter=2)[0]
     sec["sk_full"], naive["sk_full"], sk_full_model = sklearn_seconds_per_iter("full", Xn, means, 2)
@@ -195,8 +209,17 @@ def main(n_windows: int | None = None, memory: bool = True) -> None:
     )
     ms = {k: 1e3 * v for k, v in sec.items()}
     for name in ("fa", "ppca"):
-        print(row(f"{name} vs sklearn diag", ms[name], ms["sk_diag"], "ms/it", "sk diag"))
-        print(row(f"{name} vs sklearn full", ms[name], ms["sk_full"], "ms/it", "sk full"))
+        print(row(f"{name} (mixed) vs sklearn diag", ms[name], ms["sk_diag"], "ms/it", "sk diag"))
+        print(
+            row(
+                f"{name} float64 vs sklearn diag",
+                ms[f"{name}64"],
+                ms["sk_diag"],
+                "ms/it",
+                "sk diag",
+            )
+        )
+        print(row(f"{name} (mixed) vs sklearn full", ms[name], ms["sk_full"], "ms/it", "sk full"))
     print(row("isotropic vs sklearn diag", ms["isotropic"], ms["sk_diag"], "ms/it", "sk diag"))
     print(row("full vs sklearn full", ms["full"], ms["sk_full"], "ms/it", "sk full"))
     print(
@@ -205,10 +228,10 @@ def main(n_windows: int | None = None, memory: bool = True) -> None:
     )
     for name in ("fa", "ppca"):
         r_diag, r_full = sec[name] / sec["sk_diag"], sec["sk_full"] / sec[name]
-        ok = r_diag <= 1.5 and r_full >= 5.0
         print(
-            f"  {name}: {r_diag:.2f}x sklearn diag (target <= 1.5), {r_full:.1f}x faster than "
-            f"sklearn full (target >= 5): {'met' if ok else 'NOT MET'} on this run"
+            f"  {name}: {r_diag:.2f}x sklearn diag per iteration (issue 14 target <= 0.5: "
+            f"{'met' if r_diag <= 0.5 else 'NOT MET'} on this run), {r_full:.1f}x faster than "
+            "sklearn full"
         )
 
     single_thread_ratios(X, Xn, means)
