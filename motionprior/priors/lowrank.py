@@ -79,10 +79,11 @@ class LowRankMixture(MixturePrior):
             lin = (-2.0 * mt * pinv).T
             out["prec_t"] = pinv.T.contiguous()
             const = const + (mt * mt * pinv).sum(1)
-        # latent columns ordered (d, K) so |.|^2 over d runs along contiguous K-vectors
-        g_dk = g.permute(1, 2, 0).reshape(d_x, d * k)
-        g_mu = torch.einsum("kd,kdj->jk", mt, g).reshape(d * k)
-        out["proj"] = torch.cat([lin, g_dk], 1).contiguous()
+        # latent columns ordered (K, d): each component's (n, d) block is a row-major matrix
+        # with a leading dimension, which bmm reads in place for E[z] (no transposing copy)
+        g_kd = g.permute(1, 0, 2).reshape(d_x, k * d)
+        g_mu = torch.einsum("kd,kdj->kj", mt, g).reshape(k * d)
+        out["proj"] = torch.cat([lin, g_kd], 1).contiguous()
         out["bias"] = torch.cat([const, -g_mu])
         return out
 
@@ -90,14 +91,14 @@ class LowRankMixture(MixturePrior):
         n, k, d = x.shape[0], self.n_components, self.latent_dim
         # one GEMM for the linear terms (+ constants) and the whitened latent coordinates
         y = torch.addmm(c["bias"], x, c["proj"])
-        pc = y[:, k:].view(n, d, k)  # pc[:, j, k] = (G_k^T (x - mu_k))_j
+        pc = y[:, k:].view(n, k, d)  # pc[:, k, j] = (G_k^T (x - mu_k))_j
         if self.iso_noise:
             sq = (x * x).sum(1, keepdim=True)
             maha = torch.addcmul(y[:, :k], sq, c["pinv"])
         else:
             sq = x * x
             maha = torch.addmm(y[:, :k], sq, c["prec_t"])
-        maha = maha - (pc * pc).sum(1)  # minus the Woodbury correction |G_k^T r|^2
+        maha = maha - (pc * pc).sum(2)  # minus the Woodbury correction |G_k^T r|^2
         return -0.5 * maha, (pc, sq)
 
     # ------------------------------------------------------------------ EM statistics
@@ -116,9 +117,9 @@ class LowRankMixture(MixturePrior):
         self, s: Stats, x: torch.Tensor, resp: torch.Tensor, extra: Any, c: Cache
     ) -> None:
         pc, sq = extra
-        n, d, k = pc.shape
-        # posterior means E[z | x, k] = C_k^-T pc: one bmm over K on a contiguous (K, n, d) copy
-        ez = torch.bmm(pc.permute(2, 0, 1).contiguous(), c["c_inv"])  # (K, n, d)
+        n, k, d = pc.shape
+        # posterior means E[z | x, k] = C_k^-T pc: one bmm over K, reading pc in place
+        ez = torch.bmm(pc.transpose(0, 1), c["c_inv"])  # (K, n, d)
         rez = ez * resp.T[:, :, None]
         w = torch.empty(n, k * (d + 1), dtype=x.dtype, device=x.device)
         w[:, :k] = resp
