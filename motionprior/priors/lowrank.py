@@ -79,10 +79,11 @@ class LowRankMixture(MixturePrior):
             lin = (-2.0 * mt * pinv).T
             out["prec_t"] = pinv.T.contiguous()
             const = const + (mt * mt * pinv).sum(1)
-        # latent columns ordered (d, K) so |.|^2 over d runs along contiguous K-vectors
-        g_dk = g.permute(1, 2, 0).reshape(d_x, d * k)
-        g_mu = torch.einsum("kd,kdj->jk", mt, g).reshape(d * k)
-        out["proj"] = torch.cat([lin, g_dk], 1).contiguous()
+        # latent columns ordered (K, d): each component's (n, d) block is a row-major matrix
+        # with a leading dimension, which bmm reads in place for E[z] (no transposing copy)
+        g_kd = g.permute(1, 0, 2).reshape(d_x, k * d)
+        g_mu = torch.einsum("kd,kdj->kj", mt, g).reshape(k * d)
+        out["proj"] = torch.cat([lin, g_kd], 1).contiguous()
         out["bias"] = torch.cat([const, -g_mu])
         return out
 
@@ -90,15 +91,14 @@ class LowRankMixture(MixturePrior):
         n, k, d = x.shape[0], self.n_components, self.latent_dim
         # one GEMM for the linear terms (+ constants) and the whitened latent coordinates
         y = torch.addmm(c["bias"], x, c["proj"])
-        pc = y[:, k:].view(n, d, k)  # pc[:, j, k] = (G_k^T (x - mu_k))_j
+        pc = y[:, k:].view(n, k, d)  # pc[:, k, j] = (G_k^T (x - mu_k))_j
         if self.iso_noise:
             sq = (x * x).sum(1, keepdim=True)
             maha = torch.addcmul(y[:, :k], sq, c["pinv"])
         else:
             sq = x * x
             maha = torch.addmm(y[:, :k], sq, c["prec_t"])
-        for j in range(d):  # minus the Woodbury correction |G_k^T r|^2
-            maha = maha.addcmul(pc[:, j], pc[:, j], value=-1.0)
+        maha = maha - (pc * pc).sum(2)  # minus the Woodbury correction |G_k^T r|^2
         return -0.5 * maha, (pc, sq)
 
     # ------------------------------------------------------------------ EM statistics
@@ -116,14 +116,15 @@ class LowRankMixture(MixturePrior):
     def _accumulate(
         self, s: Stats, x: torch.Tensor, resp: torch.Tensor, extra: Any, c: Cache
     ) -> None:
-        s["counts"] += resp.sum(0)
         pc, sq = extra
-        n, d, k = pc.shape
-        ez = torch.bmm(pc.permute(2, 0, 1), c["c_inv"])  # (K, n, d) posterior means E[z | x, k]
+        n, k, d = pc.shape
+        # posterior means E[z | x, k] = C_k^-T pc: one bmm over K, reading pc in place
+        ez = torch.bmm(pc.transpose(0, 1), c["c_inv"])  # (K, n, d)
         rez = ez * resp.T[:, :, None]
-        w = torch.empty(n, k * (d + 1), dtype=F64, device=x.device)
+        w = torch.empty(n, k * (d + 1), dtype=x.dtype, device=x.device)
         w[:, :k] = resp
         w[:, k:].view(n, k, d).copy_(rez.transpose(0, 1))
+        s["counts"] += resp.sum(0)
         s["sx"] += x.T @ w  # one GEMM for the means and the cross moments of all components
         s["sz"] += rez.sum(1)
         s["szz"] += torch.bmm(rez.transpose(1, 2), ez)
@@ -137,11 +138,12 @@ class LowRankMixture(MixturePrior):
         nk = s["counts"]
         d_x = s["sx"].shape[0]
         s1 = s["sx"][:, :k].T
-        sxz = s["sx"][:, k:].view(d_x, k, d).permute(1, 0, 2)
+        sxz = s["sx"][:, k:].view(d_x, k, d).permute(1, 0, 2)  # (K, D, d)
+        sz = s["sz"]
         a = torch.zeros(k, d + 1, d + 1, dtype=F64, device=nk.device)
         a[:, :d, :d] = nk[:, None, None] * c["m_inv"] + s["szz"]
-        a[:, :d, d] = s["sz"]
-        a[:, d, :d] = s["sz"]
+        a[:, :d, d] = sz
+        a[:, d, :d] = sz
         a[:, d, d] = nk
         a[~active] = torch.eye(d + 1, dtype=F64, device=nk.device)
         b = torch.cat([sxz, s1[:, :, None]], 2)  # (K, D, d+1) = sum r x E[z~]^T
