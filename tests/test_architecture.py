@@ -26,7 +26,6 @@ BEING_SPLIT = {
     "motionprior.recon.solvers.gauss_newton",  # 937 lines (helper speed-solver)
     "motionprior.recon.solvers.lbfgs",  # 701 lines (helper speed-solver)
     "motionprior.recon.reconstructor",  # 523 lines (helper speed-solver)
-    "motionprior.priors.base",  # 604 lines (helper speed-em)
 }
 
 # Lower layers never import higher ones at module level. A module's layer is that of the
