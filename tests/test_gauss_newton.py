@@ -14,8 +14,8 @@ import yaml
 
 from motionprior.data.paths import config_dir
 from motionprior.evaluation.metrics import sequence_errors
-from motionprior.priors import FactorAnalyzerPrior
-from motionprior.recon.energy import right_jacobian
+from motionprior.ops.so3 import right_jacobian, root_tilt, tilt_jacobian
+from motionprior.priors import FactorAnalyzerPrior, conditionals
 from motionprior.recon.markers import load_markerset, synthesize_markers
 from motionprior.recon.reconstructor import (
     FrameEnergy,
@@ -82,12 +82,21 @@ def test_marker_jacobian_matches_autograd(walks, markerset):
     for rot in (c_rot, None):  # with and without orientation residuals
         c = rec.config
         args = (c_pos, rot, w, c.sigma_p, c.sigma_r, True, energy.offsets)
-        res = gn.marker_residuals(energy.model, q, *args)
-        ref = per_row_jacobian(lambda x, a=args: gn.marker_residuals(energy.model, x, *a).res, q)
+        res = energy.model.residuals(q, *args)
+        ref = per_row_jacobian(lambda x, a=args: energy.model.residuals(x, *a).res, q)
         assert res.jac.shape == (q.shape[0], (6 if rot is not None else 3) * c_pos.shape[1], 69)
         assert torch.allclose(res.jac, ref, rtol=1e-9, atol=1e-9)
-        # and 1/2 |res|^2 is FrameEnergy's E_lik
-        e_lik = energy(q, c_pos, rot, w, q[:, :0], None)
+        # and 1/2 |res|^2 is E_lik through the reference FK (ForwardKinematics, MarkerLayer)
+        auto = Reconstructor(
+            rec.featurizer,
+            None,
+            rec.markerset,
+            walks[2].skeleton,
+            recon_config("gn", gradient="autograd"),
+        )
+        e_lik = FrameEnergy(auto, [walks[2].skeleton] * q.shape[0])(
+            q, c_pos, rot, w, q[:, :0], None
+        )
         assert torch.allclose(0.5 * res.res.square().sum(1), e_lik, rtol=1e-12)
 
 
@@ -106,11 +115,9 @@ def test_marker_position_hessian_matches_autograd(walks, markerset):
         recon_config("gn", gradient="autograd"),
     )
     e_pos = FrameEnergy(auto, [walks[2].skeleton] * q.shape[0])
-    m = gn.marker_residuals(
-        energy.model, q, c_pos, None, w, c.sigma_p, c.sigma_r, True, energy.offsets
-    )
-    full = gn.marker_position_hessian(energy.model, q, m, w, c.sigma_p)
-    low = gn.marker_position_hessian(energy.model, q, m, w, c.sigma_p, lower=True)
+    m = energy.model.residuals(q, c_pos, None, w, c.sigma_p, c.sigma_r, True, energy.offsets)
+    full = energy.model.position_hessian(q, m, w, c.sigma_p)
+    low = energy.model.position_hessian(q, m, w, c.sigma_p, lower=True)
     for b in range(q.shape[0]):
         rows = torch.tensor([b])
         ref = torch.autograd.functional.hessian(
@@ -126,8 +133,8 @@ def test_tilt_jacobian_matches_autograd(walks):
     _, _, q, *_ = frame_batch(walks, "sparse6", noise=0.5)
     theta = q[:, 3:6]
     root = roma.rotvec_to_rotmat(theta)
-    tilt, jac = gn.tilt_jacobian(root, root @ right_jacobian(theta))
-    ref = per_row_jacobian(lambda t: gn.tilt_jacobian(roma.rotvec_to_rotmat(t), root)[0], theta)
+    tilt, jac = tilt_jacobian(root, root @ right_jacobian(theta))
+    ref = per_row_jacobian(lambda t: tilt_jacobian(roma.rotvec_to_rotmat(t), root)[0], theta)
     assert torch.allclose(jac, ref, atol=1e-10)
     # the same tilt as the pose vectors the prior is fit on
     from motionprior.recon.energy import pose_vector
@@ -147,7 +154,7 @@ def test_energy_and_gradient_match_frame_energy(walks, k):
         ref = energy(x.requires_grad_(True), c_pos, c_rot, w, hist, prior)
         (grad,) = torch.autograd.grad(ref.sum(), x)
         x = x.detach()
-        fp = gn.conditional_prior(prior, rec.n_q - 3, F64, x.device).frame(hist)
+        fp = conditionals.conditional_prior(prior, rec.n_q - 3, F64, x.device).frame(hist)
         p = gn._Problems(c_pos, c_rot, w, energy.offsets, fp)
         pt = gn._evaluate(energy.model, p, x, cfg)
         g, h, _ = gn._curvature(energy.model, p, pt, cfg, "mixture")
@@ -162,11 +169,11 @@ def test_pruned_prior_is_exact_and_small(walks):
     feat, prior, test = walks
     pose = feat.from_motion(test).pose
     x, hist = pose[1:], pose[:-1]
-    cp = gn.conditional_prior(prior, feat.dim, F64, x.device)
+    cp = conditionals.conditional_prior(prior, feat.dim, F64, x.device)
     fp = cp.frame(hist)
     assert fp.comps.numel() < prior.n_components
     for pts in (x, x + 0.3 * torch.randn(x.shape, generator=torch.Generator().manual_seed(3))):
-        e, _, _ = gn.prior_energy(fp, pts)
+        e, _, _ = conditionals.prior_energy(fp, pts)
         ref = -prior.log_prob(torch.cat([pts, hist], dim=1))
         assert torch.allclose(e, ref, rtol=1e-9, atol=1e-8)
 
@@ -188,13 +195,13 @@ def test_a_batch_can_mix_priors(walks):
 
     rec, energy, q, c_pos, c_rot, hist = frame_batch(walks, "sparse6", noise=0.05)
     w = torch.ones(c_pos.shape[:2], dtype=F64)
-    fp = gn.frame_prior(Groups(), hist, rec.n_q - 3)
-    x = torch.cat([gn._tilt(roma.rotvec_to_rotmat(q[:, 3:6]))[0], q[:, 6:]], dim=1)
+    fp = conditionals.frame_prior(Groups(), hist, rec.n_q - 3)
+    x = torch.cat([root_tilt(roma.rotvec_to_rotmat(q[:, 3:6]))[0], q[:, 6:]], dim=1)
     window = torch.cat([x, hist], dim=1)
     ref = torch.stack(
         [-[prior, other][g].log_prob(window[b : b + 1])[0] for b, g in enumerate([0, 1, 1])]
     )
-    assert torch.allclose(gn.prior_energy(fp, x)[0], ref, rtol=1e-9)
+    assert torch.allclose(conditionals.prior_energy(fp, x)[0], ref, rtol=1e-9)
     cfg = recon_config("gn")
     res = gn.solve_frame(energy, q, c_pos, c_rot, w, hist, Groups(), cfg, 20)
     one = FrameEnergy(rec, [test.skeleton])

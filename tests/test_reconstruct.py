@@ -155,7 +155,9 @@ def test_rows_with_different_priors_share_a_batch(walks):
     seq.positions, seq.rotations = seq.positions[:, :8], seq.rotations[:, :8]
     X = torch.randn(500, prior_a.n_features, dtype=torch.float64) * 0.3
     prior_b = build_prior("isotropic", n_components=3, seed=0).fit(X)
-    short = ReconConfig(tolerance_grad=1e-9, tolerance_change=1e-12, max_iter=3, first_max_iter=5)
+    short = ReconConfig(
+        solver="batched", tolerance_grad=1e-9, tolerance_change=1e-12, max_iter=3, first_max_iter=5
+    )
     both = Reconstructor(feat, [prior_a, prior_b], ms, test.skeleton, short)
     mixed = both.reconstruct(seq, groups=[1, 0])
     for b, prior in [(0, prior_b), (1, prior_a)]:

@@ -40,8 +40,12 @@ import torch
 from motionprior.data import canonical
 from motionprior.data.skeleton import Skeleton
 from motionprior.features import PoseFeaturizer
+from motionprior.priors.conditionals import frame_prior
+from motionprior.recon.config import ReconConfig
+from motionprior.recon.energy import FrameEnergy
 from motionprior.recon.physical_markers import PhysicalMarkerset
-from motionprior.recon.reconstructor import FrameEnergy, ReconConfig, Reconstructor, _wrap_rotvecs
+from motionprior.recon.reconstructor import Reconstructor, _wrap_rotvecs
+from motionprior.recon.solvers.gauss_newton import _curvature, _evaluate, _Problems, solve_frame
 
 #: the body's unknowns by default: one length scale per group of bones (directions stay the
 #: initial body's, the canonical T-pose axes, so joint rotations keep their meaning): each
@@ -242,8 +246,6 @@ def calibrate(
     the pose prior's weight here (41 markers pin the poses; a full-weight prior, fitted on
     other people, pulls them towards its poses and the body absorbs the pull: on the
     experiment's walks weight 1 left the limb bones ~6% off, 0.01 ~2%)."""
-    from motionprior.recon.solvers.gauss_newton import solve_frame
-
     if positions.ndim != 3 or positions.shape[1:] != (len(physical), 3):
         raise ValueError(f"positions must be (N, {len(physical)}, 3), got {positions.shape}")
     seen = np.isfinite(positions).all(-1)
@@ -331,14 +333,6 @@ def _joint_gn(
     """Levenberg-Marquardt on the whole calibration energy, poses q (N, n_q) and body x
     (body parameters, offsets) together; steps are accepted where the energy decreases.
     apply(x) sets the marker offsets and returns the skeleton of x."""
-    from motionprior.recon.solvers.gauss_newton import (
-        _curvature,
-        _evaluate,
-        _Problems,
-        frame_prior,
-        marker_jacobian,
-    )
-
     cfg = rec.config
     N, n_q = q.shape
     fp = None if prior is None else frame_prior(prior, q.new_zeros(N, 0), n_q - 3)
@@ -355,8 +349,8 @@ def _joint_gn(
     for _ in range(iterations):
         g_q, h_qq, _ = _curvature(energy.model, p, pt, cfg, "mixture")
         m = pt.markers
-        j_q = marker_jacobian(energy.model, m, cfg.sigma_p, cfg.sigma_r)  # (N, 3M, n_q)
-        _, glob = rec.fk(q[:, :3], m.local, energy.offsets)
+        j_q = energy.model.jacobian(m, cfg.sigma_p, cfg.sigma_r)  # (N, 3M, n_q)
+        _, glob = rec.fk(q[:, :3], energy.model.local_rotations(m.rots), energy.offsets)
         j_b = _body_jacobian(glob, base, joints, basis) * (m.sw / cfg.sigma_p)[..., None]
         j_b = j_b.flatten(1, 2)
         h_qb = j_q.transpose(1, 2) @ j_b  # (N, n_q, n_b)

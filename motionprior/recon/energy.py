@@ -14,92 +14,19 @@ h_m = w_m R_m log(R_c,m^T R_m) / sigma_r^2 for marker m,
 (and the root tilt's, a few operations) still goes through autograd. `LikelihoodFunction`
 wraps value and gradient as an autograd Function, so any L-BFGS (torch's or the batched one)
 uses it unchanged.
+
+`FrameEnergy` is that energy for one frame of B sequences (what both solvers minimise, and what
+Gauss-Newton accepts its steps on); `GroupedPrior` lets one batch mix priors (folds).
 """
 
 from __future__ import annotations
 
-import numpy as np
-import roma
 import torch
+from torch import nn
 
-from motionprior.ops.so3 import so3_log, split_heading
-
-
-def skew(v: torch.Tensor) -> torch.Tensor:
-    """(..., 3) -> (..., 3, 3) cross-product matrices."""
-    z = torch.zeros_like(v[..., 0])
-    x, y, w = v.unbind(-1)
-    return torch.stack([z, -w, y, w, z, -x, -y, x, z], dim=-1).reshape(*v.shape, 3)
-
-
-def right_jacobian(theta: torch.Tensor) -> torch.Tensor:
-    """(..., 3) rotation vectors -> (..., 3, 3) right Jacobians: Exp(t + d) ~ Exp(t) Exp(J_r d)."""
-    t2 = (theta * theta).sum(-1, keepdim=True).unsqueeze(-1)
-    small = t2 < 1e-10
-    t2s = torch.where(small, torch.ones_like(t2), t2)
-    t = t2s.sqrt()
-    a = torch.where(small, 0.5 - t2 / 24.0, (1 - torch.cos(t)) / t2s)
-    b = torch.where(small, 1.0 / 6.0 - t2 / 120.0, (t - torch.sin(t)) / (t2s * t))
-    k = skew(theta)
-    return torch.eye(3, dtype=theta.dtype, device=theta.device) - a * k + b * (k @ k)
-
-
-class MarkerModel:
-    """FK + markers of B sequences and the analytic gradient of the marker term.
-
-    fk: ForwardKinematics of the canonical body; marker_layer: its MarkerLayer.
-    offsets: (B, J, 3) per-sequence bone offsets. moving: joints in q (after the root).
-    fixed: (J, 3, 3) rotations of the joints not in q.
-    """
-
-    def __init__(self, fk, marker_layer, offsets, moving, fixed):
-        self.fk, self.markers = fk, marker_layer
-        self.offsets = offsets
-        self.moving = moving
-        self.index = torch.cat([moving.new_zeros(1), moving])  # joints with a rotvec in q
-        self.fixed = fixed
-        J = fixed.shape[0]
-        parents = fk.skeleton.parents
-        # below[m, j]: joint j is the marker's joint or one of its ancestors
-        below = np.zeros((len(marker_layer.joints), J))
-        for m, j in enumerate(marker_layer.joints.tolist()):
-            while j >= 0:
-                below[m, j] = 1.0
-                j = parents[j]
-        self.below = torch.as_tensor(
-            below[:, self.index.cpu().numpy()], dtype=fixed.dtype, device=fixed.device
-        )
-
-    def rotations(self, q: torch.Tensor) -> torch.Tensor:
-        """(B, n_q) -> local rotations (B, J, 3, 3)."""
-        B = q.shape[0]
-        rots = roma.rotvec_to_rotmat(q[:, 3:].reshape(B, -1, 3))
-        return self.fixed.expand(B, *self.fixed.shape).index_copy(1, self.index, rots)
-
-    def energy_and_grad(self, q, c_pos, c_rot, weight, sigma_p, sigma_r, use_rot, offsets=None):
-        """E_lik (B,) and dE_lik/dq (B, n_q), plus the local rotations (for the pose vector).
-
-        offsets: (B, J, 3) bone offsets of these rows (default: all sequences' offsets)."""
-        B = q.shape[0]
-        local = self.rotations(q)
-        pos, glob = self.fk(q[:, :3], local, self.offsets if offsets is None else offsets)
-        mp, mr = self.markers(pos, glob)  # (B, M, 3), (B, M, 3, 3)
-        diff = mp - c_pos
-        w = weight.unsqueeze(-1)
-        e = 0.5 * (weight * diff.square().sum(-1)).sum(-1) / sigma_p**2
-        g = w * diff / sigma_p**2  # (B, M, 3) dE/dp_m
-        torque = torch.cross(mp, g, dim=-1)  # sum over markers of p_m x g_m, later per joint
-        if use_rot and c_rot is not None:
-            r = so3_log(c_rot.transpose(-1, -2) @ mr)
-            e = e + 0.5 * (weight * r.square().sum(-1)).sum(-1) / sigma_r**2
-            torque = torque + w * (mr @ r.unsqueeze(-1)).squeeze(-1) / sigma_r**2
-        # per joint with a rotvec: tau_a = sum_{m below a} (p_m x g_m + h_m) - p_a x sum g_m
-        bt = self.below.T  # (n_rot, M)
-        tau = bt @ torque - torch.cross(pos[:, self.index], bt @ g, dim=-1)
-        W = glob[:, self.index] @ right_jacobian(q[:, 3:].reshape(B, -1, 3))  # (B, n_rot, 3, 3)
-        grad_rot = (W.transpose(-1, -2) @ tau.unsqueeze(-1)).squeeze(-1)
-        grad = torch.cat([g.sum(1), grad_rot.reshape(B, -1)], dim=1)
-        return e, grad, local
+from motionprior.data.skeleton import Skeleton
+from motionprior.ops.so3 import so3_exp, so3_log, split_heading
+from motionprior.recon.marker_terms import MarkerModel
 
 
 def pose_vector(q: torch.Tensor, root_rotation: torch.Tensor) -> torch.Tensor:
@@ -127,3 +54,110 @@ class LikelihoodFunction(torch.autograd.Function):
     def backward(ctx, grad_e):
         (grad,) = ctx.saved_tensors
         return (grad_e.unsqueeze(-1) * grad, None, None, None, None, None, None, None, None)
+
+
+class FrameEnergy(nn.Module):
+    """E_lik + E_prior for one frame of B sequences: (B, n_q) unknowns -> (B,) energies.
+
+    reconstructor: a Reconstructor (its config, dtype, device, featurizer, fk, marker_layer).
+    gradient="analytic" (default) attaches the closed-form gradient of motionprior.recon.energy;
+    "autograd" differentiates the same energy through FK (the reference it is tested against).
+    """
+
+    def __init__(self, reconstructor, skeletons: list[Skeleton]):
+        super().__init__()
+        r = reconstructor
+        self.r = r
+        dt = r.dtype
+        offsets = torch.stack([torch.as_tensor(s.offsets, dtype=dt) for s in skeletons])
+        self.offsets = offsets.to(r.device)  # (B, J, 3): bone lengths differ per subject
+        self.moving = torch.as_tensor(r.featurizer.moving, device=r.device)
+        self.fixed = torch.as_tensor(r.featurizer.fixed, dtype=dt, device=r.device)
+        self.model = MarkerModel(r.fk, r.marker_layer, self.offsets, self.moving, self.fixed)
+
+    def rotations(self, q: torch.Tensor) -> torch.Tensor:
+        """(B, n_q) -> local rotations (B, J, 3, 3)."""
+        return self.model.rotations(q)
+
+    def pose(self, q: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
+        """(B, D) pose vectors: root tilt (heading removed) and the moving joints' rotvecs."""
+        return pose_vector(q, local[:, 0])
+
+    def forward(
+        self,
+        q: torch.Tensor,
+        c_pos: torch.Tensor,
+        c_rot: torch.Tensor | None,
+        weight: torch.Tensor,
+        history: torch.Tensor,
+        prior: nn.Module | None,
+        rows: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """(B, n_q) or, with `rows` (R,), the (R, n_q) unknowns of those sequences -> energies."""
+        cfg = self.r.config
+        offsets = self.offsets
+        if rows is not None:
+            c_pos, weight, history, offsets = (
+                c_pos[rows],
+                weight[rows],
+                history[rows],
+                offsets[rows],
+            )
+            c_rot = None if c_rot is None else c_rot[rows]
+        if cfg.gradient == "analytic":
+            e = LikelihoodFunction.apply(
+                q,
+                self.model,
+                c_pos,
+                c_rot,
+                weight,
+                cfg.sigma_p,
+                cfg.sigma_r,
+                cfg.use_orientation,
+                offsets,
+            )
+            if prior is not None:
+                x = pose_vector(q, so3_exp(q[:, 3:6]))
+                e = e - cfg.prior_weight * _log_prob(prior, torch.cat([x, history], dim=1), rows)
+            return e
+        local = self.rotations(q)
+        pos, rot = self.r.fk(q[:, :3], local, offsets)
+        mp, mr = self.r.marker_layer(pos, rot)
+        e = (weight * (mp - c_pos).square().sum(-1)).sum(-1) / (2 * cfg.sigma_p**2)
+        if c_rot is not None and cfg.use_orientation:
+            dev = so3_log(c_rot.transpose(-1, -2) @ mr)
+            e = e + (weight * dev.square().sum(-1)).sum(-1) / (2 * cfg.sigma_r**2)
+        if prior is not None:
+            window = torch.cat([self.pose(q, local), history], dim=1)
+            e = e - cfg.prior_weight * _log_prob(prior, window, rows)
+        return e
+
+
+class GroupedPrior(nn.Module):
+    """Several priors over the same windows, one per group of rows (e.g. one per fold).
+
+    groups: (B,) group of each sequence. log_prob(X (R, D), rows (R,) or None) evaluates every
+    row with its own group's prior: one call per group present, so a batch can mix folds.
+    """
+
+    def __init__(self, priors: list[nn.Module], groups: torch.Tensor):
+        super().__init__()
+        self.group_priors = priors
+        self.groups = groups
+
+    def log_prob(self, X: torch.Tensor, rows: torch.Tensor | None = None) -> torch.Tensor:
+        if len(self.group_priors) == 1:
+            return self.group_priors[0].log_prob(X)
+        g = self.groups if rows is None else self.groups[rows]
+        parts, order = [], []
+        for gid in torch.unique(g).tolist():
+            idx = (g == gid).nonzero().squeeze(1)
+            parts.append(self.group_priors[gid].log_prob(X[idx]))
+            order.append(idx)
+        return torch.cat(parts)[torch.argsort(torch.cat(order))]  # back to row order
+
+
+def _log_prob(prior: nn.Module, window: torch.Tensor, rows: torch.Tensor | None) -> torch.Tensor:
+    if isinstance(prior, GroupedPrior):
+        return prior.log_prob(window, rows)
+    return prior.log_prob(window)

@@ -20,7 +20,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import roma
 import torch
 from torch import nn
 
@@ -28,31 +27,23 @@ from motionprior.data.skeleton import Skeleton
 from motionprior.features import PoseFeaturizer
 from motionprior.ops.kinematics import ForwardKinematics
 from motionprior.ops.so3 import so3_log
-from motionprior.recon.energy import LikelihoodFunction, MarkerModel, pose_vector
+from motionprior.recon.config import ReconConfig
+from motionprior.recon.energy import FrameEnergy, GroupedPrior
 from motionprior.recon.markers import Markerset
+from motionprior.recon.solvers import lbfgs as optim
+from motionprior.recon.solvers.gauss_newton import solve_frame
 
-
-@dataclass
-class ReconConfig:
-    """Solver settings (conf/recon/*.yaml)."""
-
-    sigma_p: float = 0.002  # marker position noise, metres
-    sigma_r: float = 0.005  # marker orientation noise, radians
-    window: int = 1  # m: previous poses in the prior's window
-    prior_weight: float = 1.0
-    use_orientation: bool = True
-    solver: str = "batched"  # batched | summed | each (L-BFGS, recon.solvers.lbfgs) | gn | lm
-    max_iter: int = 20
-    first_max_iter: int = 200  # the first frame starts cold
-    first_starts: int = 64  # cold frames: solve from this many starts (prior means), keep the best
-    history_size: int = 10
-    tolerance_grad: float = 1.0
-    tolerance_change: float = 1e-3
-    extrapolate: bool = True  # warm start at q_{t-1} + (q_{t-1} - q_{t-2})
-    gradient: str = "analytic"  # analytic (closed form through FK) | autograd (reference)
-    damping: float = 1e-3  # gn/lm: initial Levenberg-Marquardt damping
-    dtype: str = "float64"
-    device: str = "cpu"
+__all__ = [
+    "FrameEnergy",
+    "FrameResult",
+    "FrameSolver",
+    "GroupedPrior",
+    "ReconConfig",
+    "Reconstruction",
+    "Reconstructor",
+    "Sequences",
+    "sequences_from_markers",
+]
 
 
 @dataclass
@@ -82,106 +73,6 @@ class Reconstruction:
     iterations: torch.Tensor  # (B, T) solver iterations per frame
     energy: torch.Tensor  # (B, T) final energy per frame
     frame_seconds: np.ndarray  # (T,) wall time of each frame's solve (all B sequences)
-
-
-class FrameEnergy(nn.Module):
-    """E_lik + E_prior for one frame of B sequences: (B, n_q) unknowns -> (B,) energies.
-
-    gradient="analytic" (default) attaches the closed-form gradient of motionprior.recon.energy;
-    "autograd" differentiates the same energy through FK (the reference it is tested against).
-    """
-
-    def __init__(self, reconstructor: Reconstructor, skeletons: list[Skeleton]):
-        super().__init__()
-        r = reconstructor
-        self.r = r
-        dt = r.dtype
-        offsets = torch.stack([torch.as_tensor(s.offsets, dtype=dt) for s in skeletons])
-        self.offsets = offsets.to(r.device)  # (B, J, 3): bone lengths differ per subject
-        self.moving = torch.as_tensor(r.featurizer.moving, device=r.device)
-        self.fixed = torch.as_tensor(r.featurizer.fixed, dtype=dt, device=r.device)
-        self.model = MarkerModel(r.fk, r.marker_layer, self.offsets, self.moving, self.fixed)
-
-    def rotations(self, q: torch.Tensor) -> torch.Tensor:
-        """(B, n_q) -> local rotations (B, J, 3, 3)."""
-        return self.model.rotations(q)
-
-    def pose(self, q: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
-        """(B, D) pose vectors: root tilt (heading removed) and the moving joints' rotvecs."""
-        return pose_vector(q, local[:, 0])
-
-    def forward(
-        self,
-        q: torch.Tensor,
-        c_pos: torch.Tensor,
-        c_rot: torch.Tensor | None,
-        weight: torch.Tensor,
-        history: torch.Tensor,
-        prior: nn.Module | None,
-        rows: torch.Tensor | None = None,
-    ) -> torch.Tensor:
-        """(B, n_q) or, with `rows` (R,), the (R, n_q) unknowns of those sequences -> energies."""
-        cfg = self.r.config
-        offsets = self.offsets
-        if rows is not None:
-            c_pos, weight, history, offsets = (
-                c_pos[rows],
-                weight[rows],
-                history[rows],
-                offsets[rows],
-            )
-            c_rot = None if c_rot is None else c_rot[rows]
-        if cfg.gradient == "analytic":
-            e = LikelihoodFunction.apply(
-                q,
-                self.model,
-                c_pos,
-                c_rot,
-                weight,
-                cfg.sigma_p,
-                cfg.sigma_r,
-                cfg.use_orientation,
-                offsets,
-            )
-            if prior is not None:
-                x = pose_vector(q, roma.rotvec_to_rotmat(q[:, 3:6]))
-                e = e - cfg.prior_weight * _log_prob(prior, torch.cat([x, history], dim=1), rows)
-            return e
-        local = self.rotations(q)
-        pos, rot = self.r.fk(q[:, :3], local, offsets)
-        mp, mr = self.r.marker_layer(pos, rot)
-        e = (weight * (mp - c_pos).square().sum(-1)).sum(-1) / (2 * cfg.sigma_p**2)
-        if c_rot is not None and cfg.use_orientation:
-            dev = so3_log(c_rot.transpose(-1, -2) @ mr)
-            e = e + (weight * dev.square().sum(-1)).sum(-1) / (2 * cfg.sigma_r**2)
-        if prior is not None:
-            window = torch.cat([self.pose(q, local), history], dim=1)
-            e = e - cfg.prior_weight * _log_prob(prior, window, rows)
-        return e
-
-
-class GroupedPrior(nn.Module):
-    """Several priors over the same windows, one per group of rows (e.g. one per fold).
-
-    groups: (B,) group of each sequence. log_prob(X (R, D), rows (R,) or None) evaluates every
-    row with its own group's prior: one call per group present, so a batch can mix folds.
-    """
-
-    def __init__(self, priors: list[nn.Module], groups: torch.Tensor):
-        super().__init__()
-        self.group_priors = priors
-        self.groups = groups
-
-    def log_prob(self, X: torch.Tensor, rows: torch.Tensor | None = None) -> torch.Tensor:
-        if len(self.group_priors) == 1:
-            return self.group_priors[0].log_prob(X)
-        g = self.groups if rows is None else self.groups[rows]
-        parts, order = [], []
-        for gid in torch.unique(g).tolist():
-            idx = (g == gid).nonzero().squeeze(1)
-            parts.append(self.group_priors[gid].log_prob(X[idx]))
-            order.append(idx)
-        return torch.cat(parts)[torch.argsort(torch.cat(order))]  # back to row order
 
 
 class Reconstructor:
@@ -388,8 +279,6 @@ class FrameSolver:
         """One frame's B problems from q (B, n_q) with the configured solver."""
         cfg = self.r.config
         if cfg.solver in ("gn", "lm"):
-            from motionprior.recon.solvers.gauss_newton import solve_frame  # the structured solver
-
             return solve_frame(
                 energy, q, c_pos, c_rot, weight, history, prior, cfg, self.max_iter_next
             )
@@ -461,16 +350,8 @@ class _Picked:
     n_iter: torch.Tensor
 
 
-def _log_prob(prior: nn.Module, window: torch.Tensor, rows: torch.Tensor | None) -> torch.Tensor:
-    if isinstance(prior, GroupedPrior):
-        return prior.log_prob(window, rows)
-    return prior.log_prob(window)
-
-
 def _solve(solver: str, objective, x0: torch.Tensor, **kw):
     """Run one of the L-BFGS variants of recon.solvers.lbfgs on the frame's B problems."""
-    from motionprior.recon.solvers import lbfgs as optim
-
     solvers = {
         "batched": optim.batched_lbfgs,
         "summed": optim.lbfgs_summed,

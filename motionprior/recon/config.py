@@ -1,0 +1,28 @@
+"""Reconstruction settings (conf/recon/*.yaml): the energy's and the solver's."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class ReconConfig:
+    """Solver settings (conf/recon/*.yaml)."""
+
+    sigma_p: float = 0.002  # marker position noise, metres
+    sigma_r: float = 0.005  # marker orientation noise, radians
+    window: int = 1  # m: previous poses in the prior's window
+    prior_weight: float = 1.0
+    use_orientation: bool = True
+    solver: str = "gn"  # gn | lm (recon.solvers.gauss_newton) | batched | each (L-BFGS)
+    max_iter: int = 20
+    first_max_iter: int = 200  # the first frame starts cold
+    first_starts: int = 64  # cold frames: solve from this many starts (prior means), keep the best
+    history_size: int = 10
+    tolerance_grad: float = 1.0
+    tolerance_change: float = 1e-3
+    extrapolate: bool = True  # warm start at q_{t-1} + (q_{t-1} - q_{t-2})
+    gradient: str = "analytic"  # analytic (closed form through FK) | autograd (reference)
+    damping: float = 1e-3  # gn/lm: initial Levenberg-Marquardt damping
+    dtype: str = "float64"
+    device: str = "cpu"
