@@ -196,11 +196,12 @@ class FramePrior:
             self.whiten_cat, self.precision = c.whiten_cat, c.precision.view(K, D * D)
             gain_cat, gain_mu = c.gain_cat, c.gain_mu.view(-1)
         else:
-            self.whiten_cat = c.whiten_cat.view(D, K, D)[:, comps].reshape(D, -1)
-            self.precision = c.precision[comps].view(-1, D * D)
-            dh = c.gain_cat.shape[0]
-            gain_cat = c.gain_cat.view(dh, K, D)[:, comps].reshape(dh, comps.numel() * D)
-            gain_mu = c.gain_mu[comps].view(-1)
+            # gathers of whole components (contiguous copies), used through transposed views
+            S = comps.numel()
+            self.whiten_cat = c.whiten.index_select(0, comps).view(S * D, D).T
+            self.precision = c.precision.index_select(0, comps).view(S, D * D)
+            gain_cat = c.gain.index_select(0, comps).view(S * D, -1).T
+            gain_mu = c.gain_mu.index_select(0, comps).view(-1)
         self.comps = comps
         self.log_b = lb[:, comps].masked_fill(~keep[:, comps], -math.inf)
         self.out_lse = torch.logsumexp(lb.masked_fill(keep, -math.inf), dim=1)

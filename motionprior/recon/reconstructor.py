@@ -15,6 +15,7 @@ is plain IK.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -31,7 +32,7 @@ from motionprior.recon.config import ReconConfig
 from motionprior.recon.energy import FrameEnergy, GroupedPrior
 from motionprior.recon.markers import Markerset
 from motionprior.recon.solvers import lbfgs as optim
-from motionprior.recon.solvers.gauss_newton import solve_frame
+from motionprior.recon.solvers.gauss_newton import small_problem_threads, solve_frame
 
 __all__ = [
     "FrameEnergy",
@@ -234,6 +235,18 @@ class FrameSolver:
         self.max_iter_next = r.config.first_max_iter
 
     def step(self, positions: torch.Tensor, rotations: torch.Tensor | None = None) -> FrameResult:
+        """Solve the next frame: positions (B, M, 3), rotations (B, M, 3, 3) or None."""
+        # one thread for small frames; Gauss-Newton needs no autograd at all (inference mode:
+        # less work per op), L-BFGS differentiates the energy
+        gn = self.r.config.solver in ("gn", "lm")
+        with small_problem_threads(self.B * self.r.n_q):
+            if not gn:
+                return self._step(positions, rotations)
+            with torch.inference_mode():
+                res = self._step(positions, rotations)
+        return FrameResult(*(getattr(res, f.name).clone() for f in dataclasses.fields(res)))
+
+    def _step(self, positions: torch.Tensor, rotations: torch.Tensor | None) -> FrameResult:
         r, cfg = self.r, self.r.config
         c_pos = torch.as_tensor(positions).to(r.device, r.dtype)
         missing = ~torch.isfinite(c_pos).all(-1)
