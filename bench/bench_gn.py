@@ -4,23 +4,46 @@ sparse6, one thread: latency of one sequence (median, p95, max over a single pas
 frames/s with all clips batched (cold frame included, and warm only), reconstruction errors,
 and the final energies of the same per-frame problems solved by both (and by an L-BFGS run to
 convergence). Both files set the same energy (sigmas, window, weight); only the solver differs.
+
+Then the batched target (issue 14): BATCH_CLIPS (64) distinct held-out walking clips of as many
+takes (their own prior, fitted on the remaining walking takes: bench/heldout.py), cold frames
+included, two threads, GN, beside the committed figure of the solver before the rewrite and
+L-BFGS; and the batched L-BFGS port (`batched_lbfgs`) against torch.optim.LBFGS per problem
+(`lbfgs_each`) on the same real per-frame problems (one frame of each of the 64 clips).
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 import roma
 import torch
 
 from bench.common import machine, row
-from bench.heldout import FRAMES, N_CLIPS, HeldOut, batched, held_out, pct, single_pass, size_args
+from bench.heldout import (
+    FRAMES,
+    N_CLIPS,
+    HeldOut,
+    all_sequences,
+    batched,
+    held_out,
+    pct,
+    single_pass,
+    size_args,
+)
 from motionprior.data.motion import Motion
 from motionprior.evaluation.metrics import sequence_errors
 from motionprior.recon.reconstructor import FrameEnergy, Reconstruction, Reconstructor
 from motionprior.recon.solvers import gauss_newton
-from motionprior.recon.solvers.lbfgs import batched_lbfgs
+from motionprior.recon.solvers.lbfgs import batched_lbfgs, lbfgs_each
 
 SOLVERS = ("gn", "lbfgs")
+BATCH_CLIPS = 64
+#: frames/s of the solver before this rewrite (commit db77ab5, this 2-core Xeon, 16 clips, 2
+#: threads, cold frame included: issue 14's brief), the peer of the batched target
+BEFORE_FPS = 605.0
+TARGET_FPS = 10_000.0
 
 
 def rot_error(rec: Reconstructor, ref: Motion, out: Reconstruction, b: int = 0) -> float:
@@ -156,6 +179,68 @@ def main(n_clips: int = N_CLIPS, frames: int = FRAMES) -> None:
     print(row(label, many["gn"].warm_fps, many["lbfgs"].warm_fps, "fps", "L-BFGS"))
     errs = {k: mean_error(h, recs[k], [m.out]) for k, m in many.items()}
     print(row(f"error, {B} clips batched (deg)", errs["gn"], errs["lbfgs"], "deg", "L-BFGS"))
+    batched_target()
+
+
+def port_vs_each(h: HeldOut, rec: Reconstructor, out: Reconstruction, t: int = 120) -> None:
+    """The batched L-BFGS port against torch.optim.LBFGS per problem on the same B real
+    problems: frame t of every clip, history and extrapolated start from the GN run `out`."""
+    B = len(h.clips)
+    rv = roma.rotmat_to_rotvec(out.local_rotations[:, :, [0, *rec.featurizer.moving]])
+    q = torch.cat([out.root_positions, rv.flatten(2)], dim=2)  # (B, T, n_q)
+    start, hist = 2 * q[:, t - 1] - q[:, t - 2], out.pose[:, t - 1]
+    c_pos = torch.as_tensor(np.stack([m[0][t] for m in h.markers]))
+    c_rot = torch.as_tensor(np.stack([m[1][t] for m in h.markers]))
+    w = torch.ones(c_pos.shape[:2], dtype=torch.float64)
+    energy = FrameEnergy(rec, [m.skeleton for m in h.clips])
+    c = rec.config
+
+    def objective(x, rows=None):
+        return energy(x, c_pos, c_rot, w, hist, rec.priors[1], rows)
+
+    kw = dict(max_iter=c.max_iter, history_size=c.history_size, tolerance_grad=c.tolerance_grad)
+    kw["tolerance_change"] = c.tolerance_change
+    t0 = time.perf_counter()
+    port = batched_lbfgs(objective, start, row_subset=True, **kw)
+    t_port = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    each = lbfgs_each(objective, start, **kw)
+    t_each = time.perf_counter() - t0
+    label = f"L-BFGS port, {B} problems of frame {t}, fps"
+    print(row(label, B / t_port, B / t_each, "fps", "torch.optim.LBFGS each"))
+    df = (port.f - each.f).abs().max().item()
+    print(f"  {'max |f port - f each|, same problems':<50s} {df:>12.1e} nats")
+
+
+def batched_target(threads: int = 2) -> None:
+    """GN on BATCH_CLIPS distinct held-out clips in one batch, cold frames included."""
+    h = held_out(BATCH_CLIPS, FRAMES)
+    print(f"  {h.describe()}")
+    torch.set_num_threads(threads)
+    recs = {k: h.reconstructor(k) for k in SOLVERS}
+    recs["gn"].reconstruct(one_sequence_batch(h, 4))  # warm-up: not measured
+    many = batched(h, recs["gn"])
+    B = len(h.clips)
+    label = f"{B} clips batched, GN fps ({threads} threads, cold incl.)"
+    print(row(label, many.fps, BEFORE_FPS, "fps", "before (db77ab5, 16 clips)"))
+    print(row(label, many.fps, TARGET_FPS, "fps", "target"))
+    print(row(f"{B} clips batched, GN fps (warm frames only)", many.warm_fps, None, "fps"))
+    cold = float(many.out.frame_seconds[0]) * 1e3
+    print(row(f"{B} clips batched, GN cold first frame", cold, None, "ms"))
+    print(
+        row(
+            f"error, {B} clips batched GN (deg)", mean_error(h, recs["gn"], [many.out]), None, "deg"
+        )
+    )
+    port_vs_each(h, recs["lbfgs"], many.out)
+    torch.set_num_threads(1)
+
+
+def one_sequence_batch(h: HeldOut, frames: int):
+    """Every clip's first `frames` frames, one batch."""
+    seq = all_sequences(h)
+    seq.positions, seq.rotations = seq.positions[:, :frames], seq.rotations[:, :frames]
+    return seq
 
 
 if __name__ == "__main__":

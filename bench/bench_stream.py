@@ -3,10 +3,15 @@ thread, with the tables' prior on held-out walking clips (bench/heldout.py), spa
 (`recon=gn`) and L-BFGS (`recon=lbfgs`), beside the off-line GN solver's per-frame time on the
 same clips and the paper's 23 ms. Every clip is streamed once per solver (a fresh stream per
 clip: its subject's skeleton, a cold first frame); median, p95 and max over the warm frames of
-that single pass. Target: GN median <= 5 ms per frame.
+that single pass. Target (issue 14): GN median <= 1.0 ms, p95 <= 2.0 ms per frame. The solver
+before the rewrite is compared through its committed figures (BEFORE_MS), and its poses through
+a file: `--save-poses F` writes this run's GN poses, `--reference F` prints the max rotation-
+entry difference from a file written by another commit.
 """
 
 from __future__ import annotations
+
+import argparse
 
 import numpy as np
 import torch
@@ -20,10 +25,14 @@ from bench.heldout import (
     held_out,
     pct,
     single_pass,
-    size_args,
 )
 from motionprior.recon.reconstructor import Reconstructor
 from motionprior.recon.stream import StreamingReconstructor
+
+#: stream GN median / p95 (ms) before the rewrite (commit db77ab5, this 2-core Xeon, one thread:
+#: issue 14's brief); targets
+BEFORE_MS = {"median": 5.6, "p95": 9.1}
+TARGET_MS = {"median": 1.0, "p95": 2.0}
 
 
 def stream_pass(h: HeldOut, rec: Reconstructor) -> tuple[np.ndarray, np.ndarray, list]:
@@ -38,7 +47,12 @@ def stream_pass(h: HeldOut, rec: Reconstructor) -> tuple[np.ndarray, np.ndarray,
     return np.array(warm), np.array(cold), poses
 
 
-def main(n_clips: int = N_CLIPS, frames: int = FRAMES) -> None:
+def main(
+    n_clips: int = N_CLIPS,
+    frames: int = FRAMES,
+    save_poses: str | None = None,
+    reference: str | None = None,
+) -> None:
     torch.set_num_threads(1)
     h = held_out(n_clips, frames)
     print(f"  {h.describe()}")
@@ -56,6 +70,10 @@ def main(n_clips: int = N_CLIPS, frames: int = FRAMES) -> None:
     for stat in ("median", "p95", "max"):
         print(row(f"stream GN {stat} ({n})", s["gn"][stat], off[stat], "ms", "offline GN"))
     print(row(f"stream GN median ({n})", s["gn"]["median"], PAPER_MS, "ms", "paper"))
+    for stat in ("median", "p95"):
+        label = f"stream GN {stat} ({n})"
+        print(row(label, s["gn"][stat], BEFORE_MS[stat], "ms", "before (db77ab5)"))
+        print(row(label, s["gn"][stat], TARGET_MS[stat], "ms", "target"))
     for stat in ("median", "p95", "max"):
         label = f"stream L-BFGS {stat} ({n})"
         print(row(label, s["lbfgs"][stat], s["gn"][stat], "ms", "stream GN"))
@@ -68,9 +86,22 @@ def main(n_clips: int = N_CLIPS, frames: int = FRAMES) -> None:
         for p, o in zip(poses["gn"], offline.outs, strict=True)
     )
     print(f"  {'max |stream - offline| rotation entry (GN)':<50s} {diff:>12.1e}")
-    print("  target: stream GN median <= 5 ms/frame on one thread (issue 5)")
+    gn_poses = np.stack(poses["gn"])  # (clips, frames, J, 3, 3)
+    if save_poses:
+        np.save(save_poses, gn_poses)
+    if reference:
+        ref = np.load(reference)
+        d = float(np.abs(gn_poses - ref).max())
+        print(f"  {'max |stream GN - reference| rotation entry':<50s} {d:>12.1e}   ({reference})")
+    print("  target: stream GN median <= 1.0 ms, p95 <= 2.0 ms per frame on one thread (issue 14)")
 
 
 if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    p.add_argument("--clips", type=int, default=N_CLIPS, help="held-out clips (default 16)")
+    p.add_argument("--frames", type=int, default=FRAMES, help="frames per clip at 120 Hz")
+    p.add_argument("--save-poses", help="write this run's GN stream poses (.npy)")
+    p.add_argument("--reference", help="GN stream poses of another commit (.npy) to compare")
+    a = p.parse_args()
     print(f"machine: {machine()}")
-    main(**size_args(__doc__))
+    main(a.clips, a.frames, a.save_poses, a.reference)
