@@ -142,10 +142,12 @@ def test_tilt_jacobian_matches_autograd(walks):
     assert torch.allclose(tilt, pose_vector(q, root)[:, :3], atol=1e-12)
 
 
+@pytest.mark.parametrize("route", ["dense", "lowrank"])
 @pytest.mark.parametrize("k", [0, 1])
-def test_energy_and_gradient_match_frame_energy(walks, k):
-    """The structured energy is FrameEnergy's (exact conditional decomposition, exact pruning),
-    and the gradient of the GN model is its autograd gradient; also far from the data, where
+def test_energy_and_gradient_match_frame_energy(walks, k, route):
+    """The structured energy is FrameEnergy's (exact conditional decomposition, exact pruning;
+    or the factor analysers' joint precisions), and the gradient of the GN model is its
+    autograd gradient; also far from the data, where
     the pruned components have to be brought back."""
     rec, energy, q, c_pos, c_rot, hist = frame_batch(walks, "sparse6", noise=0.05)
     hist, prior, cfg = hist[:, : k * rec.featurizer.dim], rec.priors[k], rec.config
@@ -154,7 +156,11 @@ def test_energy_and_gradient_match_frame_energy(walks, k):
         ref = energy(x.requires_grad_(True), c_pos, c_rot, w, hist, prior)
         (grad,) = torch.autograd.grad(ref.sum(), x)
         x = x.detach()
-        fp = conditionals.conditional_prior(prior, rec.n_q - 3, F64, x.device).frame(hist)
+        make = {
+            "dense": conditionals.conditional_prior,
+            "lowrank": conditionals.lowrank_conditional,
+        }
+        fp = make[route](prior, rec.n_q - 3, F64, x.device).frame(hist)
         p = gn._Problems(c_pos, c_rot, w, energy.offsets, fp)
         pt = gn._evaluate(energy.model, p, x, cfg)
         g, h, _ = gn._curvature(energy.model, p, pt, cfg, "mixture")

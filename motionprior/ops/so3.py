@@ -76,14 +76,11 @@ def so3_log(r: torch.Tensor) -> torch.Tensor:
     at pi (fine for pose errors and tilts, which stay well below it).
 
     theta = atan2(|v|, (tr - 1) / 2) with v = vee(R - R^T) / 2 = sin(theta) axis, so
-    log R = v * theta / sin(theta); the factor uses its Taylor series near 0. About a third of
-    the operations of a quaternion round trip, which matters inside the per-frame solver.
+    log R = v * theta / sin(theta); the factor uses its Taylor series near 0. v and the trace
+    come out of one product with a constant (9, 4) matrix (the solvers call this often).
     """
-    v = 0.5 * torch.stack(
-        [r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]],
-        dim=-1,
-    )
-    c = 0.5 * (r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2] - 1.0)
+    vt = r.flatten(-2) @ _constant("log", r.dtype, r.device)  # (..., 4): v, (tr - 1) / 2 + 1/2
+    v, c = vt[..., :3], vt[..., 3] - 0.5
     s2 = (v * v).sum(-1)
     small = s2 < 1e-12
     s = torch.sqrt(torch.where(small, torch.ones_like(s2), s2))
@@ -91,11 +88,29 @@ def so3_log(r: torch.Tensor) -> torch.Tensor:
     return v * factor.unsqueeze(-1)
 
 
+_CONSTANTS: dict[tuple[str, torch.dtype, torch.device], torch.Tensor] = {}
+
+
+def _constant(name: str, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """The constant matrices of `so3_log` ("log", (9, 4)) and `skew` ("skew", (3, 9))."""
+    key = (name, dtype, device)
+    if key not in _CONSTANTS:
+        m = torch.zeros(9, 4) if name == "log" else torch.zeros(3, 9)
+        if name == "log":  # v = vee(R - R^T) / 2 from R flattened row-major; trace / 2
+            for i, (a, b) in enumerate(((7, 5), (2, 6), (3, 1))):
+                m[a, i], m[b, i] = 0.5, -0.5
+            m[[0, 4, 8], 3] = 0.5
+        else:  # [v]_x = [[0, -v2, v1], [v2, 0, -v0], [-v1, v0, 0]], flattened row-major
+            for i, (plus, minus) in enumerate(((7, 5), (2, 6), (3, 1))):
+                m[i, plus], m[i, minus] = 1.0, -1.0
+        with torch.inference_mode(False):  # a normal tensor, which autograd may save
+            _CONSTANTS[key] = m.to(dtype=dtype, device=device)
+    return _CONSTANTS[key]
+
+
 def skew(v: torch.Tensor) -> torch.Tensor:
-    """(..., 3) -> (..., 3, 3) cross-product matrices [v]_x."""
-    z = torch.zeros_like(v[..., 0])
-    x, y, w = v.unbind(-1)
-    return torch.stack([z, -w, y, w, z, -x, -y, x, z], dim=-1).reshape(*v.shape, 3)
+    """(..., 3) -> (..., 3, 3) cross-product matrices [v]_x (one product with a constant)."""
+    return (v @ _constant("skew", v.dtype, v.device)).unflatten(-1, (3, 3))
 
 
 def _exp_coefficients(theta: torch.Tensor, tol: float = 1e-8):

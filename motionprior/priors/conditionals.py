@@ -15,6 +15,12 @@ Pruning: b_k(h) is so peaked (1.4 components on average within 100 nats of the l
 walks, of K = 50) that each frame evaluates only the components near the top, with a bound
 check at every evaluation that widens the selection where the dropped ones could matter: the
 prior costs ~K times less and stays exact. A batch may mix priors (`frame_prior`).
+
+Mixtures of factor analysers (fa, ppca: S_k = Psi_k + W_k W_k^T) take a cheaper exact route
+(`LowRankConditional`): -log N([x, h] | mu_k, S_k) needs only the joint precision S_k^-1 =
+Psi_k^-1 - A_k A_k^T (A_k = Psi_k^-1 W_k L_k^-T, L_k L_k^T = I + W_k^T Psi_k^-1 W_k), whose
+x-block is the conditional precision C_k^-1. Every component then costs O((D + D_h) d) per
+evaluation instead of O(D^2), so all K are evaluated (no pruning, no copies of matrices).
 """
 
 from __future__ import annotations
@@ -29,8 +35,11 @@ from torch import Tensor, nn
 __all__ = [
     "ConditionalPrior",
     "FramePrior",
+    "LowRankConditional",
+    "LowRankFrame",
     "conditional_prior",
     "frame_prior",
+    "lowrank_conditional",
     "prior_curvature",
     "prior_energy",
     "prior_terms",
@@ -45,6 +54,8 @@ _SAFE_NATS = 30.0
 #: where that bound fails, the selection is widened to the components within _SAFE_NATS +
 #: _MARGIN_NATS of the log-density at the new x, so E_prior may rise this much before the next
 _MARGIN_NATS = 50.0
+#: gather the kept components' matrices only when they are at most this fraction of K
+_GATHER_FRACTION = 0.25
 
 
 @dataclass
@@ -192,6 +203,10 @@ class FramePrior:
         K, D = c.gain_mu.shape
         keep = lb >= self.thresh[:, None]
         comps = keep.any(0).nonzero()[:, 0]
+        if comps.numel() > K * _GATHER_FRACTION:
+            # copying many components' matrices costs more than evaluating all of them (one
+            # GEMV over the K D columns): keep them all, the dropped ones at weight -inf
+            comps = torch.arange(K, device=lb.device)
         if comps.numel() == K:  # nothing to prune: no copies
             self.whiten_cat, self.precision = c.whiten_cat, c.precision.view(K, D * D)
             gain_cat, gain_mu = c.gain_cat, c.gain_mu.view(-1)
@@ -235,6 +250,8 @@ class FramePrior:
 def prior_energy(fp: FramePrior, x: Tensor) -> tuple[Tensor, Tensor, Tensor]:
     """E_prior (B,) at poses x (B, D), exact to ~1e-13, with the whitened residuals r (B, S, D)
     and log joint weights (B, S) of the kept components (what `prior_curvature` needs)."""
+    if isinstance(fp, LowRankFrame):
+        return fp.energy(x)
     B, D = x.shape
     r = torch.addmm(fp.um, x, fp.whiten_cat, beta=-1.0).view(B, -1, D)
     logits = fp.log_b - 0.5 * r.square().sum(-1)
@@ -256,6 +273,8 @@ def prior_curvature(
     Hessian of the EM upper bound at x; g_k = p(k | x, h)); "dominant": the residuals of the most
     responsible component alone, U_k* (x - mu_k*), as a plain least-squares term.
     """
+    if isinstance(fp, LowRankFrame):
+        return fp.curvature(e, r, logits, mode)
     B, S, D = r.shape
     resp = torch.exp(logits + e[:, None])  # p(k | x, h)
     if mode == "mixture" and S == 1:  # (every problem in one component: no copies)
@@ -302,7 +321,21 @@ def conditional_prior(
     return hit[1]
 
 
-_STACKED: dict[tuple[int, ...], tuple[list[ConditionalPrior], ConditionalPrior]] = {}
+def lowrank_conditional(
+    prior: nn.Module, dim: int, dtype: torch.dtype, device: torch.device
+) -> LowRankConditional:
+    """`LowRankConditional.from_prior`, cached per prior object until its parameters change."""
+    token = ("lowrank", dim, dtype, torch.device(device)) + tuple(
+        (id(b), b._version) for b in (prior.weights, prior.means, prior.loadings)
+    )
+    hit = _PRIOR_CACHE.get(prior)
+    if hit is None or hit[0] != token:
+        hit = (token, LowRankConditional.from_prior(prior, dim, dtype, device))
+        _PRIOR_CACHE[prior] = hit
+    return hit[1]
+
+
+_STACKED: dict[tuple[int, ...], tuple[list, ConditionalPrior | LowRankConditional]] = {}
 
 
 def frame_prior(prior: nn.Module, history: Tensor, dim: int) -> FramePrior:
@@ -314,19 +347,122 @@ def frame_prior(prior: nn.Module, history: Tensor, dim: int) -> FramePrior:
     its own group's (the others get weight -inf), so a batch can mix priors (folds).
     """
     dtype, device = history.dtype, history.device
-    group_priors = getattr(prior, "group_priors", None)
-    if group_priors is None:
-        return conditional_prior(prior, dim, dtype, device).frame(history)
+    group_priors = getattr(prior, "group_priors", None) or [prior]
+    # diagonal + low-rank covariances (fa, ppca): the joint precision's factors, no pruning
+    low_rank = all(hasattr(p, "loadings") and hasattr(p, "noise") for p in group_priors)
+    make = lowrank_conditional if low_rank else conditional_prior
     if len(group_priors) == 1:
-        return conditional_prior(group_priors[0], dim, dtype, device).frame(history)
-    parts = [conditional_prior(p, dim, dtype, device) for p in group_priors]
+        return make(group_priors[0], dim, dtype, device).frame(history)
+    parts = [make(p, dim, dtype, device) for p in group_priors]
     key = tuple(id(c) for c in parts)
     if key not in _STACKED:
         if len(_STACKED) > 8:
             _STACKED.clear()
-        _STACKED[key] = (parts, ConditionalPrior.stack(parts))  # parts keep the ids alive
+        _STACKED[key] = (parts, type(parts[0]).stack(parts))  # parts keep the ids alive
     cond = _STACKED[key][1]
     sizes = torch.as_tensor([c.const.shape[0] for c in parts], device=device)
     owner = torch.repeat_interleave(torch.arange(len(parts), device=device), sizes)
     allowed = owner[None, :] == torch.as_tensor(prior.groups, device=device)[:, None]
     return cond.frame(history, allowed)
+
+
+@dataclass
+class LowRankConditional:
+    """A mixture of factor analysers over [x (D), h] as the factors of its joint precisions.
+
+    S_k^-1 = diag(pinv_k) - A_k A_k^T; const: (K,) log pi_k - log|S_k| / 2 - D_w log(2 pi) / 2;
+    mu: (K, D_w); pinv: (K, D_w); a: (K, D_w, d); dim: D.
+    """
+
+    const: Tensor
+    mu: Tensor
+    pinv: Tensor
+    a: Tensor
+    dim: int
+
+    @classmethod
+    def from_prior(
+        cls, prior: nn.Module, dim: int, dtype: torch.dtype, device: torch.device
+    ) -> LowRankConditional:
+        """From `prior.weights` (K,), `means` (K, D_w), `loadings` (K, D_w, d) and `noise`
+        (K, D_w) or (K,) (isotropic)."""
+        f64 = dict(device=device, dtype=torch.float64)
+        w, mu = prior.weights.to(**f64), prior.means.to(**f64)
+        lam, noise = prior.loadings.to(**f64), prior.noise.to(**f64)
+        noise = noise[:, None].expand_as(mu) if noise.ndim == 1 else noise
+        pinv = 1.0 / noise
+        pw = lam * pinv[..., None]  # Psi^-1 W
+        eye = torch.eye(lam.shape[2], **f64)
+        chol = torch.linalg.cholesky(eye + lam.transpose(1, 2) @ pw)
+        a = torch.linalg.solve_triangular(chol, pw.transpose(1, 2), upper=False).transpose(1, 2)
+        logdet = noise.log().sum(1) + 2.0 * torch.diagonal(chol, dim1=-2, dim2=-1).log().sum(-1)
+        const = w.log() - 0.5 * logdet - 0.5 * mu.shape[1] * LOG_2PI
+        t = [v.to(dtype).contiguous() for v in (const, mu, pinv, a)]
+        return cls(*t, dim)
+
+    @classmethod
+    def stack(cls, parts: list[LowRankConditional]) -> LowRankConditional:
+        """The components of several priors over the same windows side by side."""
+        fields = [torch.cat([getattr(c, f) for c in parts]) for f in ("const", "mu", "pinv", "a")]
+        return cls(*fields, parts[0].dim)
+
+    def frame(self, history: Tensor, allowed: Tensor | None = None) -> LowRankFrame:
+        return LowRankFrame(self, history, allowed)
+
+
+class LowRankFrame:
+    """One frame's prior over x (B problems, all K components): with z_k = [x, h] - mu_k,
+    E_prior = -logsumexp_k (const_k - (|z_k|^2_pinv - |A_k^T z_k|^2) / 2). The history's part
+    is computed once here: base (B, K) = const_k - |z_kh|^2_pinv / 2 (-inf where a problem's
+    prior lacks k) and v0 (B, K, d) = A_kh^T z_kh - A_kx^T mu_kx, so an evaluation at x is
+    A_kx^T z_kx + A_kh^T z_kh = x A_x + v0 (one GEMV) and a few ops on (B, K, D)."""
+
+    def __init__(self, cond: LowRankConditional, history: Tensor, allowed: Tensor | None = None):
+        if history is None:  # (select)
+            return
+        D, K, d = cond.dim, cond.mu.shape[0], cond.a.shape[2]
+        self.mu_x, self.pinv_x, self.a_x = cond.mu[:, :D], cond.pinv[:, :D], cond.a[:, :D]
+        self.a_cat = self.a_x.permute(1, 0, 2).reshape(D, K * d)  # [A_1x A_2x ...]
+        zh = history[:, None, :] - cond.mu[:, D:]  # (B, K, D_h)
+        base = cond.const - 0.5 * (zh.square() * cond.pinv[:, D:]).sum(-1)
+        self.base = base if allowed is None else base.masked_fill(~allowed, -math.inf)
+        vh = (zh[..., None, :] @ cond.a[:, D:])[..., 0, :]  # (B, K, d)
+        self.v0 = vh - (self.mu_x[:, None, :] @ self.a_x)[:, 0]
+
+    def select(self, rows: Tensor) -> LowRankFrame:
+        """The problems `rows` (R,) (long) alone."""
+        out = LowRankFrame(None, None)  # type: ignore[arg-type]
+        out.mu_x, out.pinv_x, out.a_x, out.a_cat = self.mu_x, self.pinv_x, self.a_x, self.a_cat
+        out.base, out.v0 = self.base[rows], self.v0[rows]
+        return out
+
+    def energy(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """E_prior (B,) at x (B, D), exact, with [z_kx, A_k^T z_k] (B, K, D + d) and the
+        components' log joint densities (B, K) (what `curvature` needs)."""
+        B, K = self.base.shape
+        zx = x[:, None, :] - self.mu_x
+        v = (x @ self.a_cat).view(B, K, -1) + self.v0
+        logits = self.base - 0.5 * ((zx.square() * self.pinv_x).sum(-1) - v.square().sum(-1))
+        return -torch.logsumexp(logits, dim=1), torch.cat([zx, v], dim=-1), logits
+
+    def curvature(
+        self, e: Tensor, zv: Tensor, logits: Tensor, mode: str = "mixture"
+    ) -> tuple[Tensor, Tensor]:
+        """Gradient (B, D) and GN matrix (B, D, D) of E_prior, as `prior_curvature`: C_k^-1 =
+        diag(pinv_kx) - A_kx A_kx^T; the matrix leaves out components of responsibility under
+        1e-12 in every problem (it is a model; the gradient is exact)."""
+        B, K = logits.shape
+        D = self.mu_x.shape[1]
+        zx, v = zv[..., :D], zv[..., D:]
+        resp = torch.exp(logits + e[:, None])  # p(k | x, h)
+        if mode == "dominant":
+            resp = torch.nn.functional.one_hot(resp.argmax(1), K).to(resp.dtype)
+        elif mode != "mixture":
+            raise ValueError(f"unknown prior mode {mode!r}; use 'mixture' or 'dominant'")
+        grad = ((resp[..., None] * zx) * self.pinv_x).sum(1) - (resp[..., None] * v).view(
+            B, -1
+        ) @ self.a_cat.T
+        sel = (resp > 1e-12).any(0).nonzero()[:, 0]
+        ag = self.a_x.index_select(0, sel) * resp[:, sel].sqrt()[..., None, None]  # (B,S,D,d)
+        ag = ag.permute(0, 2, 1, 3).reshape(B, D, -1)
+        return grad, torch.diag_embed(resp @ self.pinv_x) - ag @ ag.transpose(1, 2)
