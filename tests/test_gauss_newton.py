@@ -184,6 +184,26 @@ def test_pruned_prior_is_exact_and_small(walks):
         assert torch.allclose(e, ref, rtol=1e-9, atol=1e-8)
 
 
+def test_lowrank_route_matches_the_dense_conditionals(walks):
+    """The factor analysers' low-rank route (joint precisions, all components) gives the dense
+    conditionals' energy, gradient and GN matrix (sum_k g_k C_k^-1), for one problem (gathered
+    components) and for a batch (one GEMM over all components)."""
+    feat, prior, test = walks
+    pose = feat.from_motion(test).pose
+    x, hist = pose[1:], pose[:-1]
+    x = x + 0.05 * torch.randn(x.shape, generator=torch.Generator().manual_seed(4), dtype=F64)
+    dense = conditionals.conditional_prior(prior, feat.dim, F64, x.device)
+    low = conditionals.lowrank_conditional(prior, feat.dim, F64, x.device)
+    for rows in (slice(40, 41), slice(0, 64)):
+        out = []
+        for cond in (dense, low):
+            fp = cond.frame(hist[rows])
+            e, r, logits = conditionals.prior_energy(fp, x[rows])
+            out.append((e, *conditionals.prior_curvature(fp, e, r, logits)))
+        for a, b in zip(*out, strict=True):
+            assert torch.allclose(a, b, rtol=1e-8, atol=1e-8 * b.abs().max().item())
+
+
 def test_a_batch_can_mix_priors(walks):
     """Problems with different priors in one batch (an object with `group_priors` and `groups`,
     as reconstruct.GroupedPrior): each problem's energy is its own prior's, and its solution

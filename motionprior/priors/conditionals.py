@@ -409,6 +409,13 @@ class LowRankConditional:
     def frame(self, history: Tensor, allowed: Tensor | None = None) -> LowRankFrame:
         return LowRankFrame(self, history, allowed)
 
+    def aat(self) -> Tensor:
+        """(K, D D) the x-blocks A_kx A_kx^T, computed on first use."""
+        if getattr(self, "_aat", None) is None:
+            a_x = self.a[:, : self.dim]
+            self._aat = (a_x @ a_x.transpose(1, 2)).flatten(1)
+        return self._aat
+
 
 class LowRankFrame:
     """One frame's prior over x (B problems, all K components): with z_k = [x, h] - mu_k,
@@ -418,6 +425,7 @@ class LowRankFrame:
     A_kx^T z_kx + A_kh^T z_kh = x A_x + v0 (one GEMV) and a few ops on (B, K, D)."""
 
     def __init__(self, cond: LowRankConditional, history: Tensor, allowed: Tensor | None = None):
+        self.cond = cond
         if history is None:  # (select)
             return
         D, K, d = cond.dim, cond.mu.shape[0], cond.a.shape[2]
@@ -431,7 +439,7 @@ class LowRankFrame:
 
     def select(self, rows: Tensor) -> LowRankFrame:
         """The problems `rows` (R,) (long) alone."""
-        out = LowRankFrame(None, None)  # type: ignore[arg-type]
+        out = LowRankFrame(self.cond, None)  # type: ignore[arg-type]
         out.mu_x, out.pinv_x, out.a_x, out.a_cat = self.mu_x, self.pinv_x, self.a_x, self.a_cat
         out.base, out.v0 = self.base[rows], self.v0[rows]
         return out
@@ -462,7 +470,14 @@ class LowRankFrame:
         grad = ((resp[..., None] * zx) * self.pinv_x).sum(1) - (resp[..., None] * v).view(
             B, -1
         ) @ self.a_cat.T
+        diag = torch.diag_embed(resp @ self.pinv_x)
         sel = (resp > 1e-12).any(0).nonzero()[:, 0]
+        if sel.numel() > _GATHER_FRACTION * K:  # (many problems, many components) one GEMM
+            return grad, diag - (resp @ self.aat()).view(B, D, D)
         ag = self.a_x.index_select(0, sel) * resp[:, sel].sqrt()[..., None, None]  # (B,S,D,d)
         ag = ag.permute(0, 2, 1, 3).reshape(B, D, -1)
-        return grad, torch.diag_embed(resp @ self.pinv_x) - ag @ ag.transpose(1, 2)
+        return grad, diag - ag @ ag.transpose(1, 2)
+
+    def aat(self) -> Tensor:
+        """(K, D D) the A_kx A_kx^T, computed on first use (and kept with the prior)."""
+        return self.cond.aat()
