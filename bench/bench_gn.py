@@ -36,7 +36,8 @@ from motionprior.data.motion import Motion
 from motionprior.evaluation.metrics import sequence_errors
 from motionprior.recon.reconstructor import FrameEnergy, Reconstruction, Reconstructor
 from motionprior.recon.solvers import gauss_newton
-from motionprior.recon.solvers.lbfgs import batched_lbfgs, lbfgs_each
+from motionprior.recon.solvers.lbfgs import batched_lbfgs
+from motionprior.recon.solvers.lbfgs_torch import lbfgs_each
 
 SOLVERS = ("gn", "lbfgs")
 BATCH_CLIPS = 64

@@ -13,7 +13,8 @@ import torch
 from torch import Tensor
 
 from bench.common import row, timeit
-from motionprior.recon.solvers.lbfgs import batched_lbfgs, lbfgs_each, lbfgs_summed
+from motionprior.recon.solvers.lbfgs import batched_lbfgs
+from motionprior.recon.solvers.lbfgs_torch import lbfgs_each, lbfgs_summed
 
 B, N = 64, 66
 

@@ -11,7 +11,8 @@ import pytest
 import torch
 from torch import Tensor
 
-from motionprior.recon.solvers.lbfgs import LBFGSResult, batched_lbfgs, lbfgs_each, lbfgs_summed
+from motionprior.recon.solvers.lbfgs import LBFGSResult, batched_lbfgs
+from motionprior.recon.solvers.lbfgs_torch import lbfgs_each, lbfgs_summed
 
 N = 10  # unknowns per problem in the mixed batch (smaller problems pad with a quadratic)
 

@@ -16,7 +16,8 @@ from motionprior.recon.reconstructor import (
     Reconstructor,
     sequences_from_markers,
 )
-from motionprior.recon.solvers.lbfgs import batched_lbfgs, lbfgs_each
+from motionprior.recon.solvers.lbfgs import batched_lbfgs
+from motionprior.recon.solvers.lbfgs_torch import lbfgs_each
 
 
 def frame_problem(walks, markerset: str, B: int = 3):

@@ -32,6 +32,7 @@ from motionprior.recon.config import ReconConfig
 from motionprior.recon.energy import FrameEnergy, GroupedPrior
 from motionprior.recon.markers import Markerset
 from motionprior.recon.solvers import lbfgs as optim
+from motionprior.recon.solvers import lbfgs_torch
 from motionprior.recon.solvers.gauss_newton import small_problem_threads, solve_frame
 
 __all__ = [
@@ -367,8 +368,8 @@ def _solve(solver: str, objective, x0: torch.Tensor, **kw):
     """Run one of the L-BFGS variants of recon.solvers.lbfgs on the frame's B problems."""
     solvers = {
         "batched": optim.batched_lbfgs,
-        "summed": optim.lbfgs_summed,
-        "each": optim.lbfgs_each,
+        "summed": lbfgs_torch.lbfgs_summed,
+        "each": lbfgs_torch.lbfgs_each,
     }
     if solver not in solvers:
         raise ValueError(f"unknown solver {solver!r}; use one of {sorted(solvers)}")
