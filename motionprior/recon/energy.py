@@ -2,18 +2,11 @@
 
 Autograd through FK builds a graph of a few hundred tiny operations per evaluation, and for
 one frame of one sequence its backward pass costs more than everything else. The structure
-gives the gradient directly: perturbing joint a's rotation vector by d turns everything below
-it by the world angular vector w = W_a d, with W_a = G_a J_r(theta_a) (G_a its global
-rotation, J_r the right Jacobian of SO(3)). So, with g_m = w_m (p_m - c_m) / sigma_p^2 and
-h_m = w_m R_m log(R_c,m^T R_m) / sigma_r^2 for marker m,
-
-    dE_lik / d theta_a = W_a^T sum_{m below a} [ (p_m - p_a) x g_m + h_m ]
-    dE_lik / d root    = sum_m g_m
-
-(the orientation term needs no inverse Jacobian because J_r^-T(r) r = r). The prior's part
-(and the root tilt's, a few operations) still goes through autograd. `LikelihoodFunction`
-wraps value and gradient as an autograd Function, so any L-BFGS (torch's or the batched one)
-uses it unchanged.
+gives the gradient directly: E_lik = |rho|^2 / 2 with the marker residuals rho and their
+closed-form Jacobian J of `motionprior.recon.marker_terms` (the ones Gauss-Newton uses), so
+dE_lik / dq = J^T rho. The prior's part (and the root tilt's, a few operations) still goes
+through autograd. `LikelihoodFunction` wraps value and gradient as an autograd Function, so any
+L-BFGS (torch's or the batched one) uses it unchanged.
 
 `FrameEnergy` is that energy for one frame of B sequences (what both solvers minimise, and what
 Gauss-Newton accepts its steps on); `GroupedPrior` lets one batch mix priors (folds).

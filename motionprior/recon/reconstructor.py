@@ -7,8 +7,9 @@ For every frame t, with the m previously reconstructed poses fixed:
     E_prior = -log p([x(q), x_{t-1}, ..., x_{t-m}])
 
 q = [root position (3), root rotation vector (3), rotation vector of every moving joint].
-Many sequences are solved together: the per-frame problems of a batch are independent, and the
-default L-BFGS solver (`recon.solvers.lbfgs.batched_lbfgs`) gives each exactly what
+Many sequences are solved together: the per-frame problems of a batch are independent; the
+default solver is batched Gauss-Newton (`recon.solvers.gauss_newton`), and the paper's L-BFGS
+(`solver="batched"`: `recon.solvers.lbfgs.batched_lbfgs`) gives each exactly what
 torch.optim.LBFGS would give it alone. Missing markers (NaN) drop out of E_lik. `prior=None`
 is plain IK.
 """
