@@ -20,14 +20,6 @@ import motionprior
 ROOT = Path(motionprior.__file__).parent
 MAX_LINES = 500
 
-# Modules their owners are still splitting (issue 10): the size and layer checks on them are
-# expected to fail until then. The lead empties this list after merging their branches.
-BEING_SPLIT = {
-    "motionprior.recon.solvers.gauss_newton",  # 937 lines (helper speed-solver)
-    "motionprior.recon.solvers.lbfgs",  # 701 lines (helper speed-solver)
-    "motionprior.recon.reconstructor",  # 523 lines (helper speed-solver)
-}
-
 # Lower layers never import higher ones at module level. A module's layer is that of the
 # longest prefix listed; the root package and the public-contract shims sit with what they
 # re-export. data/ has two tiers: the motion types and readers (below ops: forward kinematics
@@ -209,32 +201,21 @@ def test_graph_resolves_relative_and_from_imports(tmp_path):
 @pytest.mark.parametrize("name", sorted(modules()))
 def test_module_size(name):
     n = len(modules()[name].read_text().splitlines())
-    if name in BEING_SPLIT and n >= MAX_LINES:
-        pytest.xfail(f"{name}: {n} lines, being split (BEING_SPLIT in this test)")
     assert n < MAX_LINES, f"{name}: {n} lines (a module does one job, in < {MAX_LINES} lines)"
 
 
 def test_layers_flow_one_way():
     """data < ops < data pipelines < features < priors < recon < viz < evaluation <
     fit/evaluate/reconstruct < cli."""
-    wrong, pending = [], []
+    wrong = []
     for name, deps in sorted(import_graph().items()):
         for dep in sorted(deps):
             if layer(dep) > layer(name):
                 line = (
                     f"{name} ({LAYER_NAMES[layer(name)]}) imports {dep} ({LAYER_NAMES[layer(dep)]})"
                 )
-                (pending if name in BEING_SPLIT else wrong).append(line)
+                wrong.append(line)
     assert not wrong, "imports against the layer order:\n" + "\n".join(wrong)
-    if pending:
-        pytest.xfail("being split (BEING_SPLIT in this test):\n" + "\n".join(pending))
-
-
-def test_being_split_list_is_current():
-    """A module in BEING_SPLIT that is now small and layered belongs out of the list."""
-    graph = import_graph()
-    for name in BEING_SPLIT:
-        assert name in graph, f"{name} in BEING_SPLIT no longer exists: drop it from the list"
 
 
 def test_public_contract():
