@@ -16,6 +16,7 @@ import numpy as np
 import roma
 import torch
 
+from motionprior.data import canonical
 from motionprior.data.motion import Motion
 from motionprior.data.skeleton import Skeleton
 from motionprior.ops.so3 import heading_rotation, rotation_angle, split_heading
@@ -134,3 +135,23 @@ def windows(pose: torch.Tensor, m: int) -> torch.Tensor:
     if T <= m:
         return pose.new_zeros((0, (m + 1) * pose.shape[1]))
     return torch.cat([pose[m - k : T - k] for k in range(m + 1)], dim=1)
+
+
+def mirror_poses(pose: torch.Tensor, featurizer: PoseFeaturizer) -> torch.Tensor:
+    """(..., D) canonical pose vectors -> the same poses mirrored left-right (x -> -x).
+
+    In the canonical frame (+X the character's left) the mirror M = diag(-1, 1, 1) maps a
+    local rotation R to M R M, whose rotation vector is (w_x, -w_y, -w_z); the left and right
+    joints swap blocks. A right punch becomes a left punch: the standard augmentation.
+    """
+    if featurizer.num_joints != len(canonical.JOINTS):
+        raise ValueError("mirroring needs the canonical body's joints")
+    twin = [canonical.INDEX[canonical.LEFT_RIGHT.get(n, n)] for n in canonical.JOINTS]
+    blocks = [0, *featurizer.moving]  # joint of each 3-block (0: the root's tilt)
+    where = {j: b for b, j in enumerate(blocks)}
+    missing = [canonical.JOINTS[twin[j]] for j in blocks if twin[j] not in where]
+    if missing:
+        raise ValueError(f"cannot mirror a pose layout without joints {missing}")
+    x = pose.unflatten(-1, (len(blocks), 3))[..., [where[twin[j]] for j in blocks], :]
+    sign = torch.tensor([1.0, -1.0, -1.0], dtype=pose.dtype, device=pose.device)
+    return (x * sign).flatten(-2)

@@ -23,7 +23,7 @@ import torch
 from motionprior import __version__
 from motionprior.data.catalog import Clip
 from motionprior.data.motion import Motion
-from motionprior.features import PoseFeaturizer, windows
+from motionprior.features import PoseFeaturizer, mirror_poses, windows
 from motionprior.priors import build_prior, load_prior
 
 
@@ -31,17 +31,34 @@ def training_windows(
     motions: Sequence[Motion],
     featurizer: PoseFeaturizer,
     window: int,
-    stride: int = 1,
+    stride: int | Sequence[int] = 1,
     max_windows: int | None = None,
     seed: int = 0,
+    mirror: bool = False,
 ) -> torch.Tensor:
-    """(N, (window + 1) D) float64 windows of every clip, every `stride`-th, capped at random."""
-    parts = [windows(featurizer.from_motion(m).pose, window)[::stride] for m in motions]
+    """(N, (window + 1) D) float64 windows of every clip, every `stride`-th (one stride, or one
+    per clip), also mirrored left-right if `mirror`, capped at random."""
+    strides = [stride] * len(motions) if isinstance(stride, int) else list(stride)
+    parts = []
+    for m, s in zip(motions, strides, strict=True):
+        pose = featurizer.from_motion(m).pose
+        parts.append(windows(pose, window)[::s])
+        if mirror:
+            parts.append(windows(mirror_poses(pose, featurizer), window)[::s])
     X = torch.cat(parts)
     if max_windows is not None and X.shape[0] > max_windows:
         idx = np.sort(np.random.default_rng(seed).choice(X.shape[0], max_windows, replace=False))
         X = X[torch.as_tensor(idx)]
     return X
+
+
+def clip_strides(clips: Sequence[Clip], data_cfg: dict) -> int | list[int]:
+    """The window stride of each clip: data_cfg's `stride`, or `focus_stride` for the clips of
+    category `focus` (a whole-catalog base with one category weighted in)."""
+    if not data_cfg.get("focus"):
+        return data_cfg["stride"]
+    focus = data_cfg.get("focus_stride", data_cfg["stride"])
+    return [focus if c.category == data_cfg["focus"] else data_cfg["stride"] for c in clips]
 
 
 @lru_cache(maxsize=1)
@@ -85,7 +102,9 @@ def fit_or_load(
     """The fold's (prior, featurizer, info); fitted and cached unless already in the cache.
 
     prior_cfg:  {"name": ..., **options} or None (no prior: only the featurizer is built).
-    data_cfg:   {"window", "stride", "max_windows", "fps", "seed"}.
+    data_cfg:   {"window", "stride", "max_windows", "fps", "seed"} and optionally "mirror",
+                "focus", "focus_stride" (training_windows, clip_strides; absent keys leave the
+                cache key as before).
     featurizer: a fixed pose layout to fit on (default: fitted on these clips' motions).
     progress:   a progress bar over the EM iterations of a fit.
     """
@@ -112,9 +131,10 @@ def fit_or_load(
             motions,
             feat,
             data_cfg["window"],
-            data_cfg["stride"],
+            clip_strides(clips, data_cfg),
             data_cfg.get("max_windows"),
             data_cfg.get("seed", 0),
+            mirror=bool(data_cfg.get("mirror", False)),
         )
         options = {k: v for k, v in prior_cfg.items() if k != "name"}
         t0 = time.perf_counter()
