@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
 
 from motionprior.data import canonical
 from motionprior.data.catalog import Catalog
-from motionprior.features import PoseFeaturizer, windows
+from motionprior.features import PoseFeaturizer, mirror_poses, windows
+from motionprior.ops.kinematics import ForwardKinematics
 
 
 @pytest.fixture(scope="module")
@@ -87,3 +90,40 @@ def test_decode_is_differentiable_and_batched(mixed_walks):
         f.decode(torch.zeros(f.dim + 1))
     state = PoseFeaturizer.from_state_dict(f.state_dict())
     assert state.moving == f.moving and np.allclose(state.fixed, f.fixed)
+
+
+def _symmetric(skeleton):
+    """The skeleton with each left bone's mirror image as its right bone (and spine bones on
+    the mid-plane): the body whose mirror image is itself."""
+    offsets = skeleton.offsets.copy()
+    flip = np.array([-1.0, 1.0, 1.0])
+    for i, name in enumerate(canonical.JOINTS):
+        if name.startswith("l_"):
+            offsets[canonical.INDEX[canonical.LEFT_RIGHT[name]]] = offsets[i] * flip
+        elif not name.startswith("r_"):
+            offsets[i, 0] = 0.0
+    return replace(skeleton, offsets=offsets)
+
+
+def test_mirrored_poses_are_the_mirror_image(mixed_walks):
+    """On a left-right symmetric body, the mirrored pose vectors put every joint at the mirror
+    image (x -> -x) of where the original puts its twin; mirroring twice is the identity."""
+    f = PoseFeaturizer.full(len(canonical.JOINTS))
+    twin = [canonical.INDEX[canonical.LEFT_RIGHT.get(n, n)] for n in canonical.JOINTS]
+    for m in mixed_walks:
+        pose = f.from_motion(m).pose[:50]
+        mirrored = mirror_poses(pose, f)
+        assert torch.allclose(mirror_poses(mirrored, f), pose)
+        assert not torch.allclose(mirrored, pose, atol=1e-3)
+        fk = ForwardKinematics(_symmetric(m.skeleton))
+        root = torch.zeros(len(pose), 3, dtype=torch.float64)
+        p, _ = fk(root, f.decode(pose))
+        q, _ = fk(root, f.decode(mirrored))
+        flip = torch.tensor([-1.0, 1.0, 1.0], dtype=torch.float64)
+        assert torch.allclose(q, p[:, twin] * flip, atol=1e-9)
+
+
+def test_mirroring_needs_both_sides_of_the_layout():
+    f = PoseFeaturizer(len(canonical.JOINTS), [canonical.INDEX["l_elbow"]])
+    with pytest.raises(ValueError, match="r_elbow"):
+        mirror_poses(torch.zeros(2, f.dim), f)

@@ -35,7 +35,7 @@ def fit(cfg: DictConfig) -> Path:
 
     from motionprior.data.cache import load_canonical
     from motionprior.data.catalog import Catalog
-    from motionprior.evaluation.prior_cache import training_windows
+    from motionprior.evaluation.prior_cache import clip_strides, training_windows, window_options
     from motionprior.features import PoseFeaturizer
     from motionprior.priors import build_prior
 
@@ -51,8 +51,15 @@ def fit(cfg: DictConfig) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     motions = load_canonical(cat, clips, cfg.data.fps, Path(cfg.paths.cache) / "motions")
     feat = PoseFeaturizer.fit(motions)
+    extra = window_options(cfg.data)
     X = training_windows(
-        motions, feat, cfg.recon.window, cfg.data.train_stride, cfg.data.max_windows, cfg.seed
+        motions,
+        feat,
+        cfg.recon.window,
+        clip_strides(clips, {"stride": cfg.data.train_stride, **extra}),
+        cfg.data.max_windows,
+        cfg.seed,
+        mirror=bool(extra.get("mirror")),
     )
     options = {
         k: v for k, v in OmegaConf.to_container(cfg.prior, resolve=True).items() if k != "name"

@@ -542,7 +542,7 @@ def run(cfg: DictConfig) -> dict:
     from motionprior.data.io import save_bvh
     from motionprior.data.motion import Motion
     from motionprior.evaluation.metrics import sequence_errors, summarize
-    from motionprior.evaluation.prior_cache import fit_or_load
+    from motionprior.evaluation.prior_cache import fit_or_load, window_options
     from motionprior.recon.markers import markerset_from_dict
     from motionprior.recon.reconstructor import ReconConfig, Reconstructor
     from motionprior.recon.stream import latency_summary
@@ -601,6 +601,7 @@ def run(cfg: DictConfig) -> dict:
             "stride": cfg.data.train_stride,
             "max_windows": cfg.data.max_windows,
             "seed": cfg.seed,
+            **window_options(cfg.data),
         }
         cache = Path(cfg.paths.cache)
 

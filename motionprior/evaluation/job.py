@@ -40,7 +40,7 @@ from motionprior.evaluation.lightning_module import (
     TestSequences,
     collate,
 )
-from motionprior.evaluation.prior_cache import fit_or_load
+from motionprior.evaluation.prior_cache import fit_or_load, window_options
 from motionprior.evaluation.protocol import (
     Split,
     TooFewTrainingTakes,
@@ -73,6 +73,7 @@ def data_config(cfg: DictConfig) -> dict:
         "stride": cfg.data.train_stride,
         "max_windows": cfg.data.max_windows,
         "seed": cfg.eval.seed,
+        **window_options(cfg.data),
     }
 
 

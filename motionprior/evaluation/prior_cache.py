@@ -13,7 +13,7 @@ import hashlib
 import json
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
 
@@ -59,6 +59,18 @@ def clip_strides(clips: Sequence[Clip], data_cfg: dict) -> int | list[int]:
         return data_cfg["stride"]
     focus = data_cfg.get("focus_stride", data_cfg["stride"])
     return [focus if c.category == data_cfg["focus"] else data_cfg["stride"] for c in clips]
+
+
+def window_options(data: Mapping) -> dict:
+    """The optional data_cfg keys set by a data config (conf/preset/recommended.yaml): `mirror`
+    and `focus_stride` (with `focus`, the config's category). Empty when unset, so the paper's
+    configuration keeps its cache keys."""
+    out: dict = {}
+    if data.get("mirror"):
+        out["mirror"] = True
+    if data.get("focus_stride") and int(data["focus_stride"]) != int(data["train_stride"]):
+        out.update(focus=str(data["category"]), focus_stride=int(data["focus_stride"]))
+    return out
 
 
 @lru_cache(maxsize=1)
