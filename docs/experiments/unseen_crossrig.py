@@ -10,6 +10,7 @@ offset (the mean rotation difference: a rest-pose convention) is removed.
 
 from __future__ import annotations
 
+import os
 from collections import defaultdict
 from pathlib import Path
 
@@ -22,7 +23,7 @@ from motionprior.data.catalog import Catalog
 from motionprior.data.paths import default_data_root
 from motionprior.ops.so3 import rotation_angle
 
-CACHE = Path("/work/main/runs/cache/motions")
+CACHE = Path(os.environ.get("MOTIONPRIOR_CACHE", "runs/cache")) / "motions"
 
 
 def angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -10,6 +10,7 @@ alternating rounds in one process, so the ratio is what counts (the machine is s
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -27,7 +28,7 @@ from motionprior.recon.markers import load_markerset, synthesize_markers
 from motionprior.recon.reconstructor import ReconConfig, Reconstructor
 from motionprior.recon.stream import StreamingReconstructor
 
-CACHE = "/work/main/runs/cache"
+CACHE = os.environ.get("MOTIONPRIOR_CACHE", "runs/cache")  # paths.cache
 
 
 def configuration(preset: str) -> tuple[dict, dict, dict]:

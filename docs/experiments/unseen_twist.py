@@ -8,7 +8,9 @@ wrist give a prior two different places for one posture.
 
 from __future__ import annotations
 
+import os
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -18,6 +20,7 @@ from motionprior.data.cache import load_canonical
 from motionprior.data.catalog import Catalog
 from motionprior.data.paths import default_data_root
 
+CACHE = Path(os.environ.get("MOTIONPRIOR_CACHE", "runs/cache")) / "motions"  # paths.cache
 JOINTS = ("l_shoulder", "l_elbow", "l_wrist", "r_shoulder", "r_elbow", "r_wrist")
 JOINTS += ("l_hip", "l_knee", "l_ankle", "neck", "head", "spine")
 
@@ -30,7 +33,7 @@ def main(clips_per_rig: int = 4) -> None:
     print("| rig | " + " | ".join(JOINTS) + " |")
     print("|---|" + "---:|" * len(JOINTS))
     for rig, clips in by_rig.items():
-        motions = load_canonical(cat, clips[:clips_per_rig], 120, "runs/cache/motions", False)
+        motions = load_canonical(cat, clips[:clips_per_rig], 120, CACHE, False)
         cells = []
         for j in JOINTS:
             i, axis = canonical.INDEX[j], canonical.T_DIRECTIONS[canonical.INDEX[j]]

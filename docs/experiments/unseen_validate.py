@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -38,7 +39,7 @@ from motionprior.recon.markers import load_markerset, synthesize_markers
 from motionprior.recon.reconstructor import ReconConfig, Reconstructor, sequences_from_markers
 
 CATEGORIES = ("walking", "golf", "other")
-CACHE = Path("/work/main/runs/cache")
+CACHE = Path(os.environ.get("MOTIONPRIOR_CACHE", "runs/cache"))  # paths.cache
 TOL0_CACHE = Path("runs/cache-tolerance0")  # motions retargeted with every rig's tolerance 0
 
 # name -> overrides of (prior, data, recon); "paper" is K=50 d=5 fa, stride 4, window 1
@@ -51,6 +52,7 @@ SETTINGS: dict[str, dict] = {
     "d20": {"prior": {"latent_dim": 20}},
     "floor0.1": {"prior": {"reg_covar": 0.1}},
     "floor0.01": {"prior": {"reg_covar": 0.01}},
+    "floor0.3": {"prior": {"reg_covar": 0.3}},
     "mirror": {"data": {"mirror": True}},
     "focus1": {"data": {"focus_stride": 1}},
     "w0.5": {"recon": {"prior_weight": 0.5}},
