@@ -16,7 +16,8 @@ from motionprior.priors import load_prior
 def test_fit_saves_a_prior_and_logs_em(tmp_path, data_dir):
     out = tmp_path / "ppca-golf"
     cmd = [
-        sys.executable, "-m", "motionprior.cli.fit", "prior=ppca", "data=golf", "data.fps=30",
+        sys.executable, "-m", "motionprior.cli.fit", "prior=ppca", "data=golf", "data.db=self",
+        "data.fps=30",
         "prior.n_components=3", "prior.latent_dim=2", "prior.max_iter=6",
         f"paths.runs={tmp_path}", f"out={out}",
     ]  # fmt: skip
