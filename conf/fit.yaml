@@ -6,7 +6,7 @@ defaults:
   - data: walking
   - recon: gn           # its `window` sets the prior's window length
   - paths: default
-  - preset: recommended   # conf/preset/: recommended (floor 0.1, whole catalog) | paper
+  - preset: recommended   # conf/preset/: recommended (whole catalog) | paper
   - _self_
   - override hydra/help: fit
   - override hydra/job_logging: stdout   # messages on stdout, no empty fit.log

@@ -12,7 +12,7 @@ defaults:
   - markerset: sparse6
   - recon: gn          # Gauss-Newton, ~4 ms a frame (recon=lbfgs: L-BFGS)
   - paths: default
-  - preset: recommended   # conf/preset/: recommended (floor 0.1, whole catalog) | paper
+  - preset: recommended   # conf/preset/: recommended (whole catalog) | paper
   - _self_
   - override hydra/help: reconstruct
   - override hydra/job_logging: stdout   # messages on stdout, no empty reconstruct.log

@@ -1,10 +1,9 @@
 # @package _global_
 # The recommended configuration: the default of motionprior-reconstruct and motionprior-fit
 # (`preset=paper` for the paper's). Chosen on validation takes of capture sources the prior has
-# never seen (docs/experiments/unseen_validate.py; docs/results.md "Unseen takes"), never on a
-# table's test clips:
-prior:
-  reg_covar: 0.1        # covariance floor 0.03 -> 0.1 rad^2: broader components, -10% on unseen
-                        # sources (K=20 gave as much on one retargeting, +9% on the other)
+# never seen and checked on the source-held-out protocol (docs/results.md "Unseen takes"):
 data:
-  db: whole             # every clip of the catalog: a category alone is one or two sources
+  db: whole             # every clip of the catalog: a category alone is one or two sources (golf
+                        # on an unseen source has no self database; walking 17.27 -> 16.56 deg)
+# Measured and left out: floor 0.1 (sparse6 -2.8%, full18 +25%), K=20 (-10% / +9% on the two
+# retargetings), mirroring (+4%), prior weight 0.25-2 (within 2%), sigmas 5 mm / 0.02 (+4%).
