@@ -231,7 +231,9 @@ def test_reconstructing_a_catalog_clip_holds_out_its_whole_take(catalog, tmp_pat
 
     amc = next(c for c in catalog.clips if c.take_id == "cmu:02_01" and c.path.endswith(".amc"))
     with initialize_config_dir(str(config_dir()), version_base="1.3"):
-        cfg = compose("reconstruct", overrides=["data=walking", f"paths.runs={tmp_path}"])
+        cfg = compose(
+            "reconstruct", overrides=["data=walking", "data.db=self", f"paths.runs={tmp_path}"]
+        )
     train = training_clips(cfg, catalog, {amc.key})
     assert len(train) == len(catalog.select(category="walking").clips) - 2
     assert all(c.take_id != "cmu:02_01" for c in train)

@@ -47,6 +47,7 @@ def small_prior(data_dir: Path, runs: Path) -> list[str]:
     """Overrides for a quick prior: FA, K=4, on eight Bandai walks at 30 Hz."""
     return [
         f"data.root={data_dir}",
+        "data.db=self",  # walks only (the recommended preset trains on the whole catalog)
         "data.fps=30",
         "train.skeleton=bandai-bvh",
         "train.limit=8",
