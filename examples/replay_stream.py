@@ -1,6 +1,6 @@
 """Replay a marker recording through the streaming reconstructor in real time; report latency.
 
-    python examples/replay_stream.py take.csv --prior runs/priors/fa-walking-self/prior.pt
+    python examples/replay_stream.py take.csv --prior runs/priors/fa-walking-whole/prior.pt
     python examples/replay_stream.py take.npz --prior .../prior.pt --skeleton subject.bvh \
         --max-iter 8 --out take_stream.bvh
 

@@ -34,7 +34,7 @@ from motionprior.data.retarget import from_canonical
 from motionprior.data.skeleton import Skeleton
 from motionprior.errors import ConfigError, InputError, existing_file
 from motionprior.evaluation.metrics import sequence_errors, summarize
-from motionprior.evaluation.prior_cache import fit_or_load
+from motionprior.evaluation.prior_cache import fit_or_load, window_options
 from motionprior.evaluation.protocol import database_clips
 from motionprior.features import PoseFeaturizer
 from motionprior.inputs import (
@@ -260,6 +260,7 @@ def reconstruct(cfg: DictConfig) -> dict:
             "stride": cfg.data.train_stride,
             "max_windows": cfg.data.max_windows,
             "seed": cfg.seed,
+            **window_options(cfg.data),
         }
         cache = Path(cfg.paths.cache)
 

@@ -32,6 +32,7 @@ def quick_prior(data_dir: Path, runs: Path, latent_dim: int = 4, max_iter: int =
     30 Hz, cached under `runs`, no progress bars."""
     return [
         f"data.root={data_dir}",
+        "data.db=self",  # walks only (the recommended preset trains on the whole catalog)
         "data.fps=30",
         "train.skeleton=bandai-bvh",
         "train.limit=8",

@@ -122,7 +122,7 @@ def test_readme_commands_run_in_order(tmp_path, data_dir):
             assert done.returncode == 0, f"{body}\n{done.stderr[-3000:]}"
             ran.append("python block")
     # what the commands promise exists
-    assert (repo / "runs/priors/fa-walking-self/prior.pt").is_file()
+    assert (repo / "runs/priors/fa-walking-whole/prior.pt").is_file()
     assert (repo / "runs/reconstruct/02_01/reconstruction.gif").is_file()
     assert (repo / "take.csv").is_file() and (repo / "view.gif").is_file()
     assert len(list((repo / "runs/single").glob("*/metrics.json"))) == 1
