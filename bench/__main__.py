@@ -6,6 +6,8 @@ import importlib
 import pkgutil
 import sys
 
+import torch
+
 import bench
 from bench.common import machine
 
@@ -16,8 +18,10 @@ def main(argv: list[str]) -> None:
     )
     wanted = [n if n.startswith("bench_") else f"bench_{n}" for n in argv] or names
     print(f"machine: {machine()}")
+    threads = torch.get_num_threads()
     for name in wanted:
         print(f"\n== {name} ==", flush=True)
+        torch.set_num_threads(threads)  # a bench that pins one thread must not pin the next
         importlib.import_module(f"bench.{name}").main()
 
 
