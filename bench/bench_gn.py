@@ -44,6 +44,9 @@ BATCH_CLIPS = 64
 #: frames/s of the solver before this rewrite (commit db77ab5, this 2-core Xeon, 16 clips, 2
 #: threads, cold frame included: issue 14's brief), the peer of the batched target
 BEFORE_FPS = 605.0
+#: the previous round: 64 distinct windows of 120 frames, cold frames included (commit 1d91341,
+#: issue 23's brief)
+PREVIOUS_FPS = 528.0
 TARGET_FPS = 10_000.0
 
 
@@ -224,6 +227,7 @@ def batched_target(threads: int = 2) -> None:
     B = len(h.clips)
     label = f"{B} clips batched, GN fps ({threads} threads, cold incl.)"
     print(row(label, many.fps, BEFORE_FPS, "fps", "before (db77ab5, 16 clips)"))
+    print(row(label, many.fps, PREVIOUS_FPS, "fps", "previous (1d91341)"))
     print(row(label, many.fps, TARGET_FPS, "fps", "target"))
     print(row(f"{B} clips batched, GN fps (warm frames only)", many.warm_fps, None, "fps"))
     cold = float(many.out.frame_seconds[0]) * 1e3

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import torch
 
-from bench.common import machine, row
+from bench.common import machine, row, tiny_op_us, units_row
 from bench.heldout import (
     FRAMES,
     N_CLIPS,
@@ -40,6 +40,9 @@ def main(n_clips: int = N_CLIPS, frames: int = FRAMES) -> None:
     n, c = f"{one.warm_ms.size} warm frames, 1 pass", f"{one.cold_ms.size} clips"
     for stat in ("median", "p95", "max"):
         print(row(f"latency {stat} ({n})", warm[stat], PAPER_MS, "ms", "paper"))
+    op_us = tiny_op_us()  # the host's speed now: the latencies in units of one tiny op
+    for stat in ("median", "p95"):
+        print(units_row(f"latency {stat} ({n})", warm[stat], op_us))
     for stat in ("median", "max"):
         print(row(f"cold first frame, {stat} of {c}", cold[stat], PAPER_MS, "ms", "paper"))
     print(row("1 sequence, fps (cold frames included)", one.fps, PAPER_FPS, "fps", "paper"))

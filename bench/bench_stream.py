@@ -3,9 +3,12 @@ thread, with the tables' prior on held-out walking clips (bench/heldout.py), spa
 (`recon=gn`) and L-BFGS (`recon=lbfgs`), beside the off-line GN solver's per-frame time on the
 same clips and the paper's 23 ms. Every clip is streamed once per solver (a fresh stream per
 clip: its subject's skeleton, a cold first frame); median, p95 and max over the warm frames of
-that single pass. Target (issue 14): GN median <= 1.0 ms, p95 <= 2.0 ms per frame. The solver
-before the rewrite is compared through its committed figures (BEFORE_MS), and its poses through
-a file: `--save-poses F` writes this run's GN poses, `--reference F` prints the max rotation-
+that single pass. Target (issue 23): GN median <= 1.0 ms, p95 <= 2.0 ms per frame on a quiet
+host, i.e. at most ~1,000 / 2,000 tiny-op costs (bench.common.tiny_op_us, measured in the same
+run) on any host. Each figure stands beside the previous round's (PREVIOUS_MS, commit 1d91341,
+this 2-core Xeon, one thread: issue 23's brief), the paper's 23 ms, and the target; the solver
+before the first rewrite through its committed figures (BEFORE_MS), and its poses through a
+file: `--save-poses F` writes this run's GN poses, `--reference F` prints the max rotation-
 entry difference from a file written by another commit.
 """
 
@@ -16,7 +19,7 @@ import argparse
 import numpy as np
 import torch
 
-from bench.common import machine, row
+from bench.common import machine, row, tiny_op_us, units_row
 from bench.heldout import (
     FRAMES,
     N_CLIPS,
@@ -32,7 +35,11 @@ from motionprior.recon.stream import StreamingReconstructor
 #: stream GN median / p95 (ms) before the rewrite (commit db77ab5, this 2-core Xeon, one thread:
 #: issue 14's brief); targets
 BEFORE_MS = {"median": 5.6, "p95": 9.1}
+#: the previous round (commit 1d91341, same machine and settings: issue 23's brief)
+PREVIOUS_MS = {"median": 2.61, "p95": 5.54, "max": 16.6}
 TARGET_MS = {"median": 1.0, "p95": 2.0}
+#: the same targets in tiny-op units (1 ms at ~1 us per tiny op on the quiet host)
+TARGET_UNITS = {"median": 1_000.0, "p95": 2_000.0}
 
 
 def stream_pass(h: HeldOut, rec: Reconstructor) -> tuple[np.ndarray, np.ndarray, list]:
@@ -70,10 +77,13 @@ def main(
     for stat in ("median", "p95", "max"):
         print(row(f"stream GN {stat} ({n})", s["gn"][stat], off[stat], "ms", "offline GN"))
     print(row(f"stream GN median ({n})", s["gn"]["median"], PAPER_MS, "ms", "paper"))
+    op_us = tiny_op_us()  # the host's speed now, beside the latencies it divides
     for stat in ("median", "p95"):
         label = f"stream GN {stat} ({n})"
         print(row(label, s["gn"][stat], BEFORE_MS[stat], "ms", "before (db77ab5)"))
+        print(row(label, s["gn"][stat], PREVIOUS_MS[stat], "ms", "previous (1d91341)"))
         print(row(label, s["gn"][stat], TARGET_MS[stat], "ms", "target"))
+        print(units_row(label, s["gn"][stat], op_us, TARGET_UNITS[stat]))
     for stat in ("median", "p95", "max"):
         label = f"stream L-BFGS {stat} ({n})"
         print(row(label, s["lbfgs"][stat], s["gn"][stat], "ms", "stream GN"))
@@ -93,7 +103,10 @@ def main(
         ref = np.load(reference)
         d = float(np.abs(gn_poses - ref).max())
         print(f"  {'max |stream GN - reference| rotation entry':<50s} {d:>12.1e}   ({reference})")
-    print("  target: stream GN median <= 1.0 ms, p95 <= 2.0 ms per frame on one thread (issue 14)")
+    print(
+        "  target: stream GN median <= 1.0 ms, p95 <= 2.0 ms per frame on one thread, quiet host"
+        " (issue 23); paper 23 ms"
+    )
 
 
 if __name__ == "__main__":

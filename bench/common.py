@@ -56,6 +56,23 @@ def timeit(fn: Callable[[], object], repeat: int = 5, warmup: int = 1) -> float:
     return statistics.median(times)
 
 
+def tiny_op_us(n: int = 2000, rounds: int = 15) -> float:
+    """Median cost (microseconds) of one tiny tensor op (a 3x3 float64 add) on this thread, now.
+
+    A streamed frame is dispatch-bound (thousands of such ops), so on a shared host its latency
+    follows this cost: a latency divided by it ("tiny-op units") means the same on a busy host
+    as on a quiet one. Measure it in the same run as the latency it divides."""
+    a = torch.rand(3, 3, dtype=torch.float64)
+    b = torch.rand(3, 3, dtype=torch.float64)
+    per_op = []
+    for _ in range(rounds):
+        t = time.perf_counter()
+        for _ in range(n):
+            torch.add(a, b)
+        per_op.append((time.perf_counter() - t) / n * 1e6)
+    return statistics.median(per_op)
+
+
 def row(label: str, ours: float, peer: float | None, unit: str, peer_name: str = "peer") -> str:
     """One line: our figure, the peer's, and their ratio (ours / peer)."""
     if peer is None:
@@ -64,3 +81,12 @@ def row(label: str, ours: float, peer: float | None, unit: str, peer_name: str =
         f"  {label:<50s} {ours:>12,.1f} {unit}   {peer_name}: {peer:>10,.1f} {unit}"
         f"   ratio {ours / peer:6.2f}x"
     )
+
+
+def units_row(label: str, ms: float, op_us: float, target_units: float | None = None) -> str:
+    """One line: a latency in tiny-op units (ms / the cost of one tiny op of the same run)."""
+    units = ms * 1e3 / op_us
+    line = f"  {label:<50s} {units:>12,.0f} tiny ops   ({ms:.2f} ms / {op_us:.2f} us per op)"
+    if target_units is not None:
+        line += f"   target <= {target_units:,.0f}"
+    return line
