@@ -53,7 +53,11 @@ else
 LAUNCH := hydra/launcher=$(LAUNCHER)
 endif
 LAUNCHER_ARGS ?=
-PAPER := OMP_NUM_THREADS=1 $(VENV)/bin/motionprior-eval experiment=paper eval.progress=false $(LAUNCH) $(LAUNCHER_ARGS)
+# SEEDS=N: each cell is fitted with the EM seeds 0..N-1 (++prior.seed, one job per seed) and
+# motionprior-tables prints their mean ± sample std; SEEDS=1 (default): one seed, as before.
+SEEDS ?= 1
+SEED_ARG := $(if $(filter 1,$(SEEDS)),,++prior.seed=$(shell seq -s, 0 $$(($(SEEDS) - 1))))
+PAPER := OMP_NUM_THREADS=1 $(VENV)/bin/motionprior-eval experiment=paper eval.progress=false $(LAUNCH) $(SEED_ARG) $(LAUNCHER_ARGS)
 
 table2: install
 	@mkdir -p runs

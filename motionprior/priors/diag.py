@@ -7,6 +7,7 @@ from typing import Any
 import torch
 
 from motionprior.priors.base import F64, LOG_2PI, Cache, MixturePrior, Stats
+from motionprior.priors.em import scatter_spread
 from motionprior.priors.kmeans import ClusterMoments
 
 
@@ -63,8 +64,8 @@ class DiagonalPrior(MixturePrior):
     def _init_from_moments(self, m: ClusterMoments) -> None:
         self._set(variances_=m.vars.clamp_min(self.reg_covar))
 
-    def _covariance_diagonals(self) -> torch.Tensor:
-        return self.variances_
+    def _raw_spread(self, s: Stats, c: Cache) -> torch.Tensor:
+        return scatter_spread(s["counts"], s["s1"].T, s["s2"].sum(0))
 
     def covariance_matrices(self) -> torch.Tensor:
         self._require_fitted()

@@ -50,6 +50,19 @@ Cache = dict[str, torch.Tensor]
 PRECISIONS = ("mixed", "float64")
 #: a float32 pass is kept when its rounding error is this far under the change it measures
 F32_MARGIN = 1e-3
+#: a component is collapsed (its points near-identical) when the mean per-feature variance of its
+#: points about its mean, before the reg_covar floor, is under this fraction of the data's mean
+#: per-feature variance: ~1e3 x the rounding of float32 statistics, and ~1e4 under the smallest
+#: healthy component seen at the tables' settings (tests/test_em_collapse.py)
+COLLAPSE_RTOL = 1e-5
+
+
+def scatter_spread(counts: torch.Tensor, s1: torch.Tensor, sq: torch.Tensor) -> torch.Tensor:
+    """(K,) mean per-feature variance about the weighted means, from counts (K,), sum r x (K, D)
+    and sum r |x|^2 (K,): (sq / n_k - |s1 / n_k|^2) / D (~0 for identical points)."""
+    nk = counts.clamp_min(1e-300)
+    mt = s1 / nk[:, None]
+    return (sq / nk - (mt * mt).sum(1)) / s1.shape[1]
 
 
 def _log_floor(dtype: torch.dtype) -> float:
@@ -152,9 +165,11 @@ class EMTemplate:
             value[keep] = self._buffers[name][keep]
         self._set(**new)
 
-    def _covariance_diagonals(self) -> torch.Tensor | None:
-        """(K, D) diagonals of the Sigma_k (collapse detection), or None if not applicable."""
-        raise NotImplementedError
+    def _raw_spread(self, s: Stats, c: Cache) -> torch.Tensor | None:
+        """(K,) mean per-feature variance of each component's points about its new mean, before
+        the reg_covar floor (trace of the weighted scatter / D; collapse detection), or None
+        where the family has no such test. Called before the M-step (c: its float64 cache)."""
+        return None
 
     def covariance_matrices(self) -> torch.Tensor:
         """(K, D, D) dense Sigma_k, float64 (for checks on small D)."""
@@ -205,6 +220,7 @@ class EMTemplate:
         warn_degenerate(summary, self.n_components, self.reg_covar, self.name)
         chunk = self._chunk(d)
         self._set(shift_=summary.mean)
+        self._data_var = float(summary.var.mean())
         gen = torch.Generator().manual_seed(self.seed)
         self._initialize(X, summary, gen, means_init, chunk)
         self.history, self.converged_ = [], False
@@ -351,13 +367,14 @@ class EMTemplate:
         counts = stats["counts"]
         active = counts > 1e-8
         c = self._cached(F64, X.device)
+        spread = self._raw_spread(stats, c)
         self._m_step(stats, c, active)
         self._update_weights(counts, n)
         self._cache.clear()
         bad = counts < 1.0  # fewer than one point's worth of responsibility: empty
-        diag = self._covariance_diagonals()
-        if diag is not None:  # collapsed: every variance down at the floor (identical points)
-            bad |= diag.amax(1) <= 2.0 * self.reg_covar
+        if spread is not None:  # collapsed: its points (near-)identical, before any floor. Not
+            # "variances at the floor": a healthy component may have less spread than reg_covar
+            bad |= spread <= COLLAPSE_RTOL * self._data_var
         if not bad.any():
             return False
         return self._reseed(bad.nonzero().flatten().tolist(), counts, worst, X)

@@ -90,8 +90,12 @@ class FullPrior(MixturePrior):
     def _init_from_moments(self, m: ClusterMoments) -> None:
         self._set(covariances_=floor_eigenvalues(m.covs, self.reg_covar))
 
-    def _covariance_diagonals(self) -> torch.Tensor:
-        return torch.diagonal(self.covariances_, dim1=-2, dim2=-1)
+    def _raw_spread(self, s: Stats, c: Cache) -> torch.Tensor:
+        # the scatter is about the E-step's means: trace / n_k - |new mean - old mean|^2
+        nk = s["counts"].clamp_min(1e-300)
+        delta = s["s1"].T / nk[:, None] - c["means_c"]
+        trace = torch.diagonal(s["scatter"], dim1=-2, dim2=-1).sum(1)
+        return (trace / nk - (delta * delta).sum(1)) / delta.shape[1]
 
     def covariance_matrices(self) -> torch.Tensor:
         self._require_fitted()

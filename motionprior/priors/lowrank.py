@@ -22,6 +22,7 @@ from typing import Any, ClassVar
 import torch
 
 from motionprior.priors.base import F64, LOG_2PI, Cache, MixturePrior, Stats
+from motionprior.priors.em import scatter_spread
 from motionprior.priors.kmeans import ClusterMoments
 
 
@@ -174,11 +175,6 @@ class LowRankMixture(MixturePrior):
         noise = noise[:, None].expand(-1, lam.shape[1]) if self.iso_noise else noise
         return torch.diag_embed(noise) + lam @ lam.transpose(1, 2)
 
-    def _covariance_diagonals(self) -> torch.Tensor:
-        lam, noise = self._lowrank()
-        noise = noise[:, None] if self.iso_noise else noise
-        return noise + (lam * lam).sum(2)
-
     def _sample_given(self, labels: torch.Tensor, gen: torch.Generator | None) -> torch.Tensor:
         lab = labels.to(self.weights_.device)
         lam, noise = self._lowrank()
@@ -219,6 +215,11 @@ class LatentFactorMixture(LowRankMixture):
     def _noise_update(self, s: Stats, resid: torch.Tensor, nk: torch.Tensor) -> torch.Tensor:
         """The constrained maximiser of Psi_k given the residual sums (K, D) and counts (K,)."""
         raise NotImplementedError
+
+    def _raw_spread(self, s: Stats, c: Cache) -> torch.Tensor:
+        k = self.n_components
+        sq = s["s2"] if self.iso_noise else s["s2"].sum(0)
+        return scatter_spread(s["counts"], s["sx"][:, :k].T, sq)
 
     def _m_step(self, s: Stats, c: Cache, active: torch.Tensor) -> None:
         lam, mt, resid = self._solve_loadings(s, c, active)
