@@ -7,6 +7,8 @@ tilt's Jacobian. Conversions that are not on a solver's hot path come from scipy
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import roma
 import torch
@@ -60,32 +62,85 @@ def heading_rotation(angle: torch.Tensor) -> torch.Tensor:
     return torch.stack([c, z, s, z, o, z, -s, z, c], dim=-1).reshape(*angle.shape, 3, 3)
 
 
+#: sin^2 of the angle from vertical within which the forward axis counts as near vertical
+#: (10 degrees): there the heading blends in the fallback axis (`heading_direction`)
+HEADING_CONE = math.sin(math.radians(10.0)) ** 2
+
+
+def heading_direction(root_rotation: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """The horizontal direction d (..., 3) whose yaw is the heading of root rotations R
+    (..., 3, 3), with what `root_tilt_jacobian` needs: (d, f, u, w, w') -- the forward axis
+    f = R e_z, the up axis u = R e_y (both (..., 3)), the fallback weight w and dw / dn2 (...,).
+
+    d = f_h - w f_y u_h, with f_h, u_h the axes' floor projections and n2 = |f_h|^2. Outside a
+    10-degree cone about vertical (n2 >= HEADING_CONE) w = 0 exactly and d = f_h: the yaw of
+    the forward axis. Inside it the forward axis alone says nothing (prone, supine), and
+    w = (1 - n2 / HEADING_CONE)^2 (C1 at the cone's edge) blends in the fallback axis
+    -f_y u_h: the up axis, turned so that the head points forward when lying face down and the
+    feet when lying face up. d never vanishes while the up axis is at or above the horizon
+    (u_y >= 0: then d_h . f_h >= n2, and |d_h| = 1 at n2 = 0), so the heading has no jump
+    there. No yaw is continuous on all of SO(3): the singular poses left are head-down ones
+    (u_y < 0) whose forward axis is inside the cone.
+    """
+    f, u = root_rotation[..., :, 2], root_rotation[..., :, 1]
+    n2 = f[..., 0].square() + f[..., 2].square()
+    inside = n2 < HEADING_CONE
+    t = (1.0 - n2 / HEADING_CONE).clamp_min(0.0)
+    w = torch.where(inside, t * t, torch.zeros_like(n2))
+    dw = torch.where(inside, -2.0 * t / HEADING_CONE, torch.zeros_like(n2))
+    g = -f[..., 1:2] * u * torch.tensor([1.0, 0.0, 1.0], dtype=u.dtype, device=u.device)
+    fh = f * torch.tensor([1.0, 0.0, 1.0], dtype=f.dtype, device=f.device)
+    return fh + w.unsqueeze(-1) * g, f, u, w, dw
+
+
+def heading_angle(root_rotation: torch.Tensor) -> torch.Tensor:
+    """(...,) heading in radians of root rotations (..., 3, 3): the yaw of `heading_direction`."""
+    d = heading_direction(root_rotation)[0]
+    return torch.atan2(d[..., 0], d[..., 2])
+
+
 def split_heading(root_rotation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Split R = Ry(heading) @ R_tilt. Returns heading (...,) radians and R_tilt (..., 3, 3).
 
-    The heading is the yaw of the root's forward axis (its local +Z) projected on the floor.
+    The heading is the yaw of the root's forward axis (its local +Z) projected on the floor;
+    within 10 degrees of vertical it blends in the up axis (`heading_direction`).
     """
-    fwd = root_rotation[..., :, 2]
-    heading = torch.atan2(fwd[..., 0], fwd[..., 2])
+    heading = heading_angle(root_rotation)
     tilt = heading_rotation(-heading) @ root_rotation
     return heading, tilt
 
 
 def so3_log(r: torch.Tensor) -> torch.Tensor:
-    """(..., 3) rotation vectors of rotation matrices (..., 3, 3), differentiable everywhere but
-    at pi (fine for pose errors and tilts, which stay well below it).
+    """(..., 3) rotation vectors of rotation matrices (..., 3, 3), exact on [0, pi] in float64
+    and float32; differentiable everywhere but at pi (where the log itself jumps).
 
-    theta = atan2(|v|, (tr - 1) / 2) with v = vee(R - R^T) / 2 = sin(theta) axis, so
-    log R = v * theta / sin(theta); the factor uses its Taylor series near 0. v and the trace
-    come out of one product with a constant (9, 4) matrix (the solvers call this often).
+    theta = atan2(|v|, c) with v = vee(R - R^T) / 2 = sin(theta) axis and c = (tr - 1) / 2 =
+    cos(theta): accurate to the dtype's eps on all of [0, pi]. Under pi / 2 the result is
+    v theta / sin(theta) (the factor's Taylor series near 0). Over pi / 2 the axis would come
+    from v, which vanishes at pi, so it comes from the symmetric part instead: (R + R^T) / 2 -
+    c I = (1 - c) n n^T, read off its column of largest diagonal, the sign from v (n . v =
+    sin(theta) >= 0; at exactly pi either sign is the same rotation). v and the trace come out
+    of one product with a constant (9, 4) matrix (the solvers call this often).
     """
     vt = r.flatten(-2) @ _constant("log", r.dtype, r.device)  # (..., 4): v, (tr - 1) / 2 + 1/2
     v, c = vt[..., :3], vt[..., 3] - 0.5
     s2 = (v * v).sum(-1)
     small = s2 < 1e-12
     s = torch.sqrt(torch.where(small, torch.ones_like(s2), s2))
-    factor = torch.where(small, 1.0 + s2 / 6.0, torch.atan2(s, c) / s)
-    return v * factor.unsqueeze(-1)
+    theta = torch.atan2(s2.clamp_min(torch.finfo(s2.dtype).tiny).sqrt(), c)  # exact near pi
+    factor = torch.where(small, 1.0 + s2 / 6.0, theta / s)
+    # over pi / 2: the axis from B = (R + R^T) / 2 - c I = (1 - c) n n^T, column i of max B_ii
+    b_diag = torch.diagonal(r, dim1=-2, dim2=-1) - c.unsqueeze(-1)
+    i = b_diag.argmax(-1, keepdim=True)  # B_ii >= (1 - c) / 3
+    col = 0.5 * (r + r.transpose(-1, -2)).gather(-1, i.unsqueeze(-2).expand(*r.shape[:-1], 1))
+    col = col.squeeze(-1) - c.unsqueeze(-1) * torch.zeros_like(v).scatter(-1, i, 1.0)
+    # (1 - c) |n_i| = sqrt(B_ii (1 - c)); > 1/3 over pi / 2 (the clamp only guards the other side)
+    norm = (b_diag.gather(-1, i).squeeze(-1) * (1.0 - c)).clamp_min(0.25).sqrt()
+    axis = col / norm.unsqueeze(-1)
+    sign = torch.where((axis * v).sum(-1) < 0, -1.0, 1.0).to(r.dtype)
+    return torch.where(
+        (c < 0).unsqueeze(-1), axis * (sign * theta).unsqueeze(-1), v * factor.unsqueeze(-1)
+    )
 
 
 _CONSTANTS: dict[tuple[str, torch.dtype, torch.device], torch.Tensor] = {}
@@ -205,21 +260,36 @@ def _outer(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
 
 def root_tilt(root: torch.Tensor) -> tuple[torch.Tensor, ...]:
     """Root tilt x_0 = log(Ry(-heading) R) (B, 3) of root rotations R (B, 3, 3), as
-    `split_heading` + `so3_log` give it, with Ry(-heading) (B, 3, 3), the forward axis
-    f = R e_z (B, 3) and f_x^2 + f_z^2 (B,): what `root_tilt_jacobian` needs."""
-    f = root[..., :, 2]
-    ry = heading_rotation(-torch.atan2(f[..., 0], f[..., 2]))
-    n2 = (f[..., 0].square() + f[..., 2].square()).clamp_min(1e-12)
-    return so3_log(ry @ root), ry, f, n2
+    `split_heading` + `so3_log` give it, with Ry(-heading) (B, 3, 3) and d heading / d omega
+    (B, 3) (omega: the root's world angular velocity): what `root_tilt_jacobian` needs.
+
+    With d = f_h + w g the heading direction (`heading_direction`, g = -f_y u_h) and
+    a = (d_z, 0, -d_x) / |d_h|^2, heading h = atan2(d_x, d_z) moves by a . dd, and df = omega x f,
+    du = omega x u, dn2 = 2 f_h . df give d h / d omega = f x a + 2 w' (a . g) (f x f_h)
+    - w (a . u) (f x e_y) - w f_y (u x a); outside the cone (w = w' = 0) it is f x a.
+    """
+    d, f, u, w, dw = heading_direction(root)
+    ry = heading_rotation(-torch.atan2(d[..., 0], d[..., 2]))
+    n2 = (d[..., 0].square() + d[..., 2].square()).clamp_min(torch.finfo(d.dtype).tiny)
+    a = torch.stack([d[..., 2], torch.zeros_like(n2), -d[..., 0]], dim=-1) / n2.unsqueeze(-1)
+    fh = f * torch.tensor([1.0, 0.0, 1.0], dtype=f.dtype, device=f.device)
+    g = -f[..., 1:2] * u * torch.tensor([1.0, 0.0, 1.0], dtype=u.dtype, device=u.device)
+    e_y = torch.zeros_like(f)
+    e_y[..., 1] = 1.0
+    dh = (
+        torch.cross(f, a, dim=-1)
+        + (2.0 * dw * (a * g).sum(-1)).unsqueeze(-1) * torch.cross(f, fh, dim=-1)
+        - (w * (a * u).sum(-1)).unsqueeze(-1) * torch.cross(f, e_y, dim=-1)
+        - (w * f[..., 1]).unsqueeze(-1) * torch.cross(u, a, dim=-1)
+    )
+    return so3_log(ry @ root), ry, dh
 
 
 def root_tilt_jacobian(
-    phi: torch.Tensor, ry: torch.Tensor, f: torch.Tensor, n2: torch.Tensor, w_root: torch.Tensor
+    phi: torch.Tensor, ry: torch.Tensor, dh: torch.Tensor, w_root: torch.Tensor
 ) -> torch.Tensor:
     """(B, 3, 3) d x_0 / d theta_root from `root_tilt`'s parts (see `tilt_jacobian`)."""
-    a = torch.stack([f[..., 2], torch.zeros_like(n2), -f[..., 0]], dim=-1) / n2.unsqueeze(-1)
-    dh = torch.cross(f, a, dim=-1)  # (B, 3): d heading / d omega
-    proj = torch.eye(3, dtype=f.dtype, device=f.device).repeat(f.shape[0], 1, 1)
+    proj = torch.eye(3, dtype=dh.dtype, device=dh.device).repeat(dh.shape[0], 1, 1)
     proj[:, 1, :] -= dh  # I - e_y dh^T
     return inverse_right_jacobian(-phi) @ ry @ proj @ w_root  # J_l^-1(phi) = J_r^-1(-phi)
 
@@ -228,10 +298,9 @@ def tilt_jacobian(root: torch.Tensor, w_root: torch.Tensor) -> tuple[torch.Tenso
     """Root tilt x_0 = log(Ry(-heading) R) of root rotations R (B, 3, 3) and d x_0 / d theta_root.
 
     w_root: (B, 3, 3) = R J_r(theta_root), the world angular velocity per unit change of the
-    root's rotation vector. With f = R e_z the forward axis, heading h = atan2(f_x, f_z) moves by
-    dh = (f x a) . omega (a = (f_z, 0, -f_x) / (f_x^2 + f_z^2)), the tilt T = Ry(-h) R turns by
-    nu = Ry(-h) (omega - e_y dh) in the world, and log T by J_l^-1(x_0) nu. Returns x_0 (B, 3)
-    and the Jacobian (B, 3, 3).
+    root's rotation vector. The heading h moves by dh . omega (`root_tilt`), the tilt
+    T = Ry(-h) R turns by nu = Ry(-h) (omega - e_y dh) in the world, and log T by
+    J_l^-1(x_0) nu. Returns x_0 (B, 3) and the Jacobian (B, 3, 3).
     """
     parts = root_tilt(root)
     return parts[0], root_tilt_jacobian(*parts, w_root)
