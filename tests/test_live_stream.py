@@ -1,6 +1,7 @@
 """motionprior-stream on loopback: a bounded replay of a real clip's markers sent over OSC/UDP
 (127.0.0.1 only), solved live, the pose sent out VMC-style; nothing lost and the recorded BVH
-equal to the offline reconstruction of the same samples."""
+equal to the offline reconstruction of the same samples. Frames go in lockstep (the next once
+a pose came back): no assertion depends on this machine's speed."""
 
 from __future__ import annotations
 
@@ -66,32 +67,22 @@ def test_loopback_stream_loses_nothing_and_records_the_offline_poses(setup, tmp_
     sink.settimeout(5.0)
     server = LiveServer(stream, ("127.0.0.1", 0), sink.getsockname(), orientations=True)
     out = {}
-    thread = threading.Thread(target=lambda: out.setdefault("res", server.serve(idle_timeout=5)))
+    # idle_timeout / recv timeouts only bound a hung test; nothing below asserts on time
+    thread = threading.Thread(target=lambda: out.setdefault("res", server.serve(idle_timeout=60)))
     thread.start()
-    bundles, arrived = [], []
-
-    def receive():  # the game engine's side: read every pose bundle as it comes
-        try:
-            while len(bundles) < FRAMES:
-                bundles.append(OscBundle(sink.recv(65536)))
-                arrived.append(time.monotonic())
-        except TimeoutError:
-            pass
-
-    receiver = threading.Thread(target=receive)
-    receiver.start()
+    sink.settimeout(60.0)
     send = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    start = time.monotonic()
-    for k in range(FRAMES):  # at the capture rate, as a live system sends
-        wait = start + k / FPS - time.monotonic()
-        if wait > 0:
-            time.sleep(wait)
+    bundles = []
+    # lockstep, as a bounded loop: frame k is sent once the pose of frame k - 1 came back, so
+    # what is checked is the protocol (every frame through, in order, as offline), not
+    # whether this machine solves 60 frames a second (that is bench/'s)
+    for k in range(FRAMES):
         send.sendto(frame_message(k, time.monotonic(), pos[k], rot[k]), server.address)
+        bundles.append(OscBundle(sink.recv(65536)))
     send.sendto(end_message(), server.address)
-    thread.join(30)
+    thread.join(60)
     server.close()
     send.close()
-    receiver.join(10)
     sink.close()
     res = out["res"]
     assert res.frames == FRAMES and res.dropped == 0 and res.out_of_order == 0
