@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -119,11 +118,36 @@ def test_one_job_writes_metrics_csv_and_tensorboard(tmp_path, data_dir):
     assert all(f["cached"] for f in m2["folds"])
 
 
-def sweep(runs: Path, sweep_dir: Path) -> subprocess.Popen:
+#: motionprior-eval, killed with SIGKILL at a fixed point when MP_TEST_KILL_AT_JOB=n: as the
+#: n-th job of the sweep asks for its first prior (as an out-of-memory kill or a pulled plug
+#: would stop it: no handler runs). The basic launcher runs the jobs in order, in-process.
+KILLABLE_EVAL = """
+import os, signal
+import motionprior.evaluate as ev
+import motionprior.evaluation.job as job
+kill_at = int(os.environ.get("MP_TEST_KILL_AT_JOB", "0"))
+jobs = [0]
+real_run_job, real_fit_or_load = ev.run_job, job.fit_or_load
+def run_job(cfg, out):
+    jobs[0] += 1
+    return real_run_job(cfg, out)
+def fit_or_load(*args, **kwargs):
+    if jobs[0] == kill_at:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return real_fit_or_load(*args, **kwargs)
+ev.run_job, job.fit_or_load = run_job, fit_or_load
+from motionprior.cli.evaluate import main
+main()
+"""
+
+
+def sweep(runs: Path, sweep_dir: Path, kill_at_job: int = 0) -> subprocess.CompletedProcess:
+    script = runs / "killable_eval.py"
+    runs.mkdir(parents=True, exist_ok=True)
+    script.write_text(KILLABLE_EVAL)
     cmd = [
         sys.executable,
-        "-m",
-        "motionprior.cli.evaluate",
+        str(script),
         "-m",
         *TINY,
         "prior=fa,isotropic,none",
@@ -131,27 +155,63 @@ def sweep(runs: Path, sweep_dir: Path) -> subprocess.Popen:
         f"paths.runs={runs}",
         f"hydra.sweep.dir={sweep_dir}",
     ]
-    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    env = {**os.environ, "PYTHONWARNINGS": "ignore", "MP_TEST_KILL_AT_JOB": str(kill_at_job)}
+    return subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
 
 
 def test_killed_sweep_resumes_and_gives_the_same_tables(tmp_path, data_dir):
     runs = tmp_path / "runs"
     killed = runs / "killed"
-    p = sweep(runs, killed)
-    deadline = time.time() + 300
-    while time.time() < deadline and len(list(killed.rglob("metrics.json"))) < 1:
-        time.sleep(0.5)
-        assert p.poll() is None, p.stderr.read().decode()[-2000:]
-    p.send_signal(signal.SIGKILL)
-    p.wait()
+    p = sweep(runs, killed, kill_at_job=2)  # killed inside the second job (isotropic)
+    assert p.returncode == -signal.SIGKILL, p.stderr.decode()[-2000:]
     done = {f: f.stat().st_mtime_ns for f in killed.rglob("metrics.json")}
-    assert 1 <= len(done) < 3
-    assert sweep(runs, killed).wait() == 0  # resume
+
+    def priors(dirs) -> list[str]:  # the prior= item of each job folder's name
+        return sorted(next(o for o in d.name.split(",") if o.startswith("prior=")) for d in dirs)
+
+    assert priors(f.parent for f in done) == ["prior=fa"]  # exactly the first job finished
+    started = [d for d in killed.iterdir() if (d / "config.yaml").exists()]
+    assert priors(started) == ["prior=fa", "prior=isotropic"]  # the second left half-done
+    resumed = sweep(runs, killed)
+    assert resumed.returncode == 0, resumed.stderr.decode()[-2000:]
     after = {f: f.stat().st_mtime_ns for f in killed.rglob("metrics.json")}
     assert len(after) == 3
     assert all(after[f] == t for f, t in done.items())  # finished jobs were not redone
-    assert sweep(runs, runs / "clean").wait() == 0  # uninterrupted, same cache
+    assert sweep(runs, runs / "clean").returncode == 0  # uninterrupted, same cache
     a, b = tables(collect(killed), "3"), tables(collect(runs / "clean"), "3")
     assert a["table3"] == b["table3"]
     assert "Isotropic" in a["table3"][0]
+
+
+def test_tables_average_em_seeds_with_their_spread(tmp_path, data_dir):
+    """A tiny sweep over prior.seed: each cell is the mean of its seeds' jobs, printed with the
+    sample std; one seed prints as before; the CSV carries the numbers."""
+    runs = tmp_path / "runs"
+    cmd = [
+        sys.executable,
+        "-m",
+        "motionprior.cli.evaluate",
+        "-m",
+        *TINY,
+        "prior=isotropic",
+        "++prior.seed=0,1,2",
+        "markerset=sparse6",
+        f"paths.runs={runs}",
+        f"hydra.sweep.dir={runs / 'seeds'}",
+    ]
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    p = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    assert p.returncode == 0, p.stderr.decode()[-2000:]
+    jobs = collect(runs / "seeds")
+    assert sorted(j["seed"] for j in jobs) == [0, 1, 2]
+    errs = [j["metrics"]["err_deg"] for j in jobs]
+    assert len(set(errs)) > 1  # the seeds fit different priors
+    md, csv_text = tables(jobs, "3-only")["table3"]
+    mean, std = float(np.mean(errs)), float(np.std(errs, ddof=1))
+    assert f"| Isotropic | Self db | — | — | — | {mean:.2f} ± {std:.3f} |" in md
+    assert "over 3 EM seeds" in md
+    row = next(r for r in csv_text.splitlines() if r.startswith("Isotropic,Self db"))
+    assert abs(float(row.split(",")[5]) - mean) < 1e-12 and row.endswith(",3")
+    one = tables([j for j in jobs if j["seed"] == 1], "3-only")["table3"][0]
+    seed1 = next(j for j in jobs if j["seed"] == 1)["metrics"]["err_deg"]
+    assert f"| {seed1:.2f} |" in one and "±" not in one and "seeds" not in one

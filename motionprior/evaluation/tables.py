@@ -140,12 +140,12 @@ def to_csv(rows: list[list[str]], cells: dict | None = None) -> str:
         + [f"{c}_seeds" for c in PAPER_CATEGORIES]
     )
     priors = [p for p in PRIOR_ORDER if any(k[0] == p for k in cells)]
-    dbs = [db for db, _ in DBS if any(k[1] == db for k in cells)]
+    dbs = [(db, label) for db, label in DBS if any(k[1] == db for k in cells)]
     for p in priors:
-        for db in dbs:
+        for db, label in dbs:
             got = [cells.get((p, db, c)) for c in PAPER_CATEGORIES]
             w.writerow(
-                [p, db]
+                [PRIOR_NAMES[p], label]
                 + ["" if c is None else repr(c.mean) for c in got]
                 + ["" if c is None else repr(c.std) for c in got]
                 + ["" if c is None else c.n for c in got]

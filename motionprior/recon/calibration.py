@@ -206,7 +206,15 @@ def _body_step(
     reg = torch.diag(1.0 / prior_sd)
     a = torch.cat([a, reg])
     b = torch.cat([b, prior_mean / prior_sd])
-    return torch.linalg.lstsq(a, b[:, None]).solution[:, 0]
+    return _lstsq(a, b[:, None])[:, 0]
+
+
+def _lstsq(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """argmin |a x - b| (minimum norm) for a (n, k), b (n, r), by the SVD driver (gelsd).
+    Not torch.linalg.lstsq's default CPU driver (gelsy): it gives different last bits on
+    identical inputs from one call to the next, which the calibration's accept / reject steps
+    amplify into different bodies (tests/test_reproducible.py)."""
+    return torch.linalg.lstsq(a, b, driver="gelsd").solution
 
 
 def calibrate(
@@ -267,7 +275,7 @@ def calibrate(
     basis, is_scale = body_basis(skeleton, groups, free if groups is not None else ())
     nb = basis.shape[1]
     b0 = torch.as_tensor(skeleton.offsets[1:], dtype=torch.float64).reshape(-1)
-    z0 = torch.where(is_scale, 1.0, torch.linalg.lstsq(basis, b0[:, None]).solution[:, 0])
+    z0 = torch.where(is_scale, 1.0, _lstsq(basis, b0[:, None])[:, 0])
     mean = torch.cat([z0, torch.as_tensor(off0).reshape(-1)])
     sd_z = torch.where(is_scale, sigma_scale, sigma_bone) if fit_bones else torch.full((nb,), 1e-7)
     sd = torch.cat([sd_z, torch.full((3 * M,), sigma_offset)]).to(torch.float64)
