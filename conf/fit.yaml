@@ -1,6 +1,7 @@
 # motionprior-fit: fit one prior on a catalog selection and save it.
 #   motionprior-fit prior=ppca data=walking            (self db: that category)
 #   motionprior-fit prior=fa data=walking data.db=whole (every clip of the catalog)
+#   motionprior-fit data=walking 'exclude=[cmu:02_01]'  (hold takes out: take ids, clip keys or files)
 defaults:
   - prior: fa
   - data: walking
@@ -12,6 +13,7 @@ defaults:
   - override hydra/job_logging: stdout   # messages on stdout, no empty fit.log
 out: ${paths.runs}/priors/${prior.name}-${data.category}-${data.db}
 seed: 0
+exclude: []             # takes held out of the fit: take ids, clip keys or motion files (whole takes go)
 hydra:
   run:
     dir: ${out}

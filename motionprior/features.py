@@ -1,9 +1,12 @@
 """Pose vectors and windows: what the priors are fit on, and the exact way back to a motion.
 
 A pose vector x_t (D,) holds the root's *tilt* (its rotation with the heading about +Y removed)
-and the local rotation of every joint that moves in the data, each as a rotation vector
-(radians): D = 3 * (1 + number of moving joints). Heading and root position are kept beside
-the vector, not in it, so a walk is the same walk anywhere in the room and facing any way.
+and the local rotation of every non-root joint of the canonical body, each as a rotation vector
+(radians): D = 3 * (1 + 21) = 66. That layout (`PoseFeaturizer.canonical()`) is the one every
+fit, evaluation and command uses; it depends on no data. (`PoseFeaturizer.fit`, a layout of the
+joints that move in some motions, remains for experiments and reading older prior files.)
+Heading and root position are kept beside the vector, not in it, so a walk is the same walk
+anywhere in the room and facing any way.
 A window stacks the current and m previous poses: X_t = [x_t, x_{t-1}, ..., x_{t-m}].
 """
 
@@ -52,7 +55,10 @@ class PoseFeaturizer:
 
     @classmethod
     def fit(cls, motions: Sequence[Motion], tol_deg: float = 0.05) -> PoseFeaturizer:
-        """Keep the joints whose rotation changes by more than `tol_deg` anywhere in `motions`."""
+        """Keep the joints whose rotation changes by more than `tol_deg` anywhere in `motions`.
+
+        A data-dependent layout: no command uses it (they use `canonical()`, so that every
+        command measures the same thing); for experiments on the layout itself."""
         if not motions:
             raise ValueError("PoseFeaturizer.fit needs at least one motion")
         J = motions[0].skeleton.num_joints
@@ -65,6 +71,18 @@ class PoseFeaturizer:
             spread = np.maximum(spread, dev.max(axis=0))
         moving = [j for j in range(1, J) if np.degrees(spread[j]) > tol_deg]
         return cls(J, moving, first.copy())
+
+    @classmethod
+    def canonical(cls) -> PoseFeaturizer:
+        """The one pose layout: the root tilt and the 21 non-root canonical joints."""
+        return cls.full(len(canonical.JOINTS))
+
+    @property
+    def is_canonical(self) -> bool:
+        """Whether this is the one layout (`canonical()`): every canonical joint in the vector."""
+        return self.num_joints == len(canonical.JOINTS) and self.moving == list(
+            range(1, self.num_joints)
+        )
 
     @classmethod
     def full(cls, num_joints: int) -> PoseFeaturizer:

@@ -1,8 +1,10 @@
 """`fit(cfg)`: fit a prior on a catalog selection and save it (the work of motionprior-fit).
 
 Writes `prior.pt` (load with motionprior.priors.load_prior), `featurizer.json` (the pose
-layout the prior's windows use, the training clips, the EM history) and TensorBoard events
-with the objective per EM iteration, into `cfg.out`. Bad options or data raise ConfigError.
+layout the prior's windows use: the one canonical layout, the root tilt and 21 joints; the
+training clips, the EM history) and TensorBoard events with the objective per EM iteration,
+into `cfg.out`. `exclude=` holds takes out of the fit (take ids, clip keys or motion files;
+each clip's whole take goes). Bad options or data raise ConfigError.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from motionprior.errors import ConfigError
 from motionprior.evaluation.prior_cache import clip_strides, training_windows, window_options
 from motionprior.evaluation.protocol import database_clips
 from motionprior.features import PoseFeaturizer
+from motionprior.inputs import held_out_keys
 from motionprior.priors import build_prior
 
 
@@ -34,9 +37,13 @@ def fit(cfg: DictConfig) -> Path:
     if not clips:
         known = sorted({c.category for c in cat.clips})
         raise ConfigError(f"data.category={cfg.data.category}: no such category (known: {known})")
+    excluded = held_out_keys(cat, cfg.get("exclude") or [])
+    clips = [c for c in clips if c.key not in excluded]
+    if not clips:
+        raise ConfigError(f"exclude: no training clips left ({len(excluded)} clips held out)")
     out.mkdir(parents=True, exist_ok=True)
     motions = load_canonical(cat, clips, cfg.data.fps, Path(cfg.paths.cache) / "motions")
-    feat = PoseFeaturizer.fit(motions)
+    feat = PoseFeaturizer.canonical()
     extra = window_options(cfg.data)
     X = training_windows(
         motions,
@@ -54,9 +61,10 @@ def fit(cfg: DictConfig) -> Path:
         prior = build_prior(cfg.prior.name, **options)
     except (TypeError, ValueError) as e:  # an option the family does not take
         raise ConfigError(f"prior: {e}") from None
+    held = f", {len(excluded)} held out" if excluded else ""
     print(
         f"fitting {cfg.prior.name} on {X.shape[0]} windows of {X.shape[1]} values "
-        f"from {len(clips)} clips"
+        f"from {len(clips)} clips{held}"
     )
     writer = SummaryWriter(str(out / "tb"))
     # k-subspaces records its own objective (mean squared residual) per iteration, the others
@@ -74,6 +82,7 @@ def fit(cfg: DictConfig) -> Path:
         "data": OmegaConf.to_container(cfg.data, resolve=True),
         "window": cfg.recon.window,
         "clips": [c.key for c in clips],
+        "excluded": sorted(excluded),
         "train_windows": int(X.shape[0]),
         "history": [float(v) for v in prior.history],
         "train_loglik": float(prior.train_loglik_),

@@ -10,7 +10,9 @@ option or the file.
 
 from __future__ import annotations
 
+import hashlib
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -71,15 +73,51 @@ def read_catalog(cfg: DictConfig, required: bool) -> Catalog | None:
         return None
 
 
+def file_sha256(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 def _clip_of(catalog: Catalog | None, path: Path) -> Clip | None:
-    """The catalog clip stored at `path`, or None."""
+    """The catalog clip stored at `path`, or whose content it is (the catalog's sha256: a
+    copy of a catalog file elsewhere is still that clip), or None."""
     if catalog is None:
         return None
     try:
         rel = path.resolve().relative_to(catalog.root.resolve()).as_posix()
+        if (clip := next((c for c in catalog.clips if c.path == rel), None)) is not None:
+            return clip
     except ValueError:
+        pass
+    if not any(c.sha256 for c in catalog.clips):
         return None
-    return next((c for c in catalog.clips if c.path == rel), None)
+    digest = file_sha256(path)
+    return next((c for c in catalog.clips if c.sha256 == digest), None)
+
+
+def held_out_keys(catalog: Catalog, items: str | Iterable[str], what: str = "exclude") -> set[str]:
+    """The clip keys `items` hold out, whole takes: each item a take id (the catalog's `take`
+    column), a clip key, a catalog path, or a motion file anywhere (matched by path or
+    content); every clip of each named take is in the result. An item that names nothing in
+    the catalog is an InputError naming `what`."""
+    keys: set[str] = set()
+    for item in [items] if isinstance(items, str) else [str(i) for i in items]:
+        by_take = {c.key for c in catalog.clips if c.take_id == item}
+        by_key = {c.key for c in catalog.clips if item in (c.key, c.path)}
+        clip = None
+        if not (by_take or by_key) and Path(item).is_file():
+            clip = _clip_of(catalog, Path(item))
+        found = by_take | by_key | ({clip.key} if clip is not None else set())
+        if not found:
+            raise InputError(
+                f"{what}: {item!r} is no take, clip key or file of the catalog "
+                f"{catalog.root / 'catalog.csv'}"
+            )
+        keys |= found
+    return catalog.with_takes(keys)
 
 
 def load_motion_file(

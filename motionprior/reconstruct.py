@@ -39,6 +39,7 @@ from motionprior.evaluation.protocol import database_clips
 from motionprior.features import PoseFeaturizer
 from motionprior.inputs import (
     Prepared,
+    held_out_keys,
     in_world_frame,
     load_recording,
     prepare_input,
@@ -98,7 +99,9 @@ def training_clips(cfg: DictConfig, catalog: Catalog, held_out: set[str]) -> lis
     except ValueError as e:
         raise InputError(str(e)) from None
     # a held-out clip's whole take goes (the same CMU trial may stand in two files)
-    exclude = catalog.with_takes(set(held_out) | {str(k) for k in cfg.train.exclude})
+    exclude = catalog.with_takes(held_out) | held_out_keys(
+        catalog, cfg.train.exclude, "train.exclude"
+    )
     sel = Catalog(catalog.root, pool).select(
         skeleton=cfg.train.skeleton or None,
         exclude=exclude,
@@ -240,6 +243,12 @@ def reconstruct(cfg: DictConfig) -> dict:
     # 2. the prior
     if cfg.prior_file:
         prior, feat, window, _ = load_saved_prior(prior_path, meta)
+        if not feat.is_canonical:  # a file of an older motionprior-fit (a fitted layout)
+            prep.notes.append(
+                f"the prior's pose layout has {len(feat.moving)} of the 21 canonical joints "
+                "(an older motionprior-fit): the others are held at its fixed rotations; "
+                "refit it for the one layout"
+            )
         if window != recon["window"]:
             prep.notes.append(f"recon.window set to the prior's window {window}")
             recon["window"] = window
@@ -277,7 +286,7 @@ def reconstruct(cfg: DictConfig) -> dict:
         prior_info = {
             "prior": prior_cfg,
             "train_clips": len(clips),
-            "held_out": sorted(prep.held_out | {str(k) for k in cfg.train.exclude}),
+            "held_out": sorted(prep.held_out | held_out_keys(catalog, cfg.train.exclude)),
             **{k: v for k, v in info.items() if k in ("key", "cached", "train_windows")},
         }
     if physical is not None:
@@ -326,7 +335,8 @@ def reconstruct(cfg: DictConfig) -> dict:
         errs = sequence_errors(
             prep.reference, local, root, prep.skeleton if physical is not None else None
         )
-        metrics = summarize([errs], list(feat.moving), list(canonical.JOINTS))
+        # the evaluation's metric: every non-root canonical joint, whatever the prior's layout
+        metrics = summarize([errs], list(range(1, len(canonical.JOINTS))), list(canonical.JOINTS))
         metrics.pop("per_clip_deg", None)
         metrics.update(
             input=str(cfg.input or cfg.markers),
@@ -345,7 +355,8 @@ def reconstruct(cfg: DictConfig) -> dict:
         written["metrics"] = str(out / "metrics.json")
         summary["metrics"] = metrics
         print(
-            f"error: {metrics['err_deg']:.2f} deg per moving joint, {metrics['err_cm']:.2f} cm "
+            f"error: {metrics['err_deg']:.2f} deg per joint (21 canonical joints), "
+            f"{metrics['err_cm']:.2f} cm "
             f"per joint, root {metrics['root_cm']:.2f} cm"
         )
     if cfg.video:

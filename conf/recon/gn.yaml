@@ -4,6 +4,8 @@
 # Jacobians (plus the positions' exact second-order term), the prior as responsibility-weighted
 # Gaussian least squares, steps accepted on the true energy -- warm-started from the previous
 # frame. Same energy as recon=lbfgs (keep the first five fields equal to lbfgs.yaml's).
+# Every value here is ReconConfig's default (motionprior/recon/config.py, the one source of the
+# solver's defaults); tests/test_recon_config.py checks they are equal.
 sigma_p: 0.002         # marker position noise, metres (synthetic markers are exact)
 sigma_r: 0.005         # marker orientation noise, radians (0.3 deg)
 window: 1              # m: previous poses in the prior's window

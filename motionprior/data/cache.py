@@ -29,16 +29,21 @@ from motionprior.data.skeleton import Skeleton
 CACHE_FORMAT = 1
 
 
-def _rig_hash(name: str) -> str:
-    return hashlib.sha1((rig_dir() / f"{name}.yaml").read_bytes()).hexdigest()[:12]
+def rig_hash(name: str) -> str:
+    """12 hex digits of the SHA-1 of conf/rig/<name>.yaml ("none" where there is no such
+    file: loading the clip then fails with the rig's own message)."""
+    path = rig_dir() / f"{name}.yaml"
+    return hashlib.sha1(path.read_bytes()).hexdigest()[:12] if path.is_file() else "none"
 
 
 def motion_sources() -> list[Path]:
     """The source of every module a canonical motion depends on (the retargeting, the
-    readers): editing any of it invalidates the cache by itself."""
+    readers, the SO(3) and kinematics ops they call): editing any of it invalidates the
+    cache by itself."""
     root = Path(__file__).parent  # motionprior/data
     names = ["canonical.py", "retarget.py", "rigs.py", "catalog.py", "motion.py", "skeleton.py"]
-    return [root / n for n in names] + sorted((root / "io").glob("*.py"))
+    ops = sorted((root.parent / "ops").glob("*.py"))
+    return [root / n for n in names] + sorted((root / "io").glob("*.py")) + ops
 
 
 @lru_cache(maxsize=1)
@@ -55,7 +60,7 @@ def clip_cache_key(catalog: Catalog, clip: Clip, fps: float | None) -> str:
         clip.path,
         content,
         str(fps),
-        _rig_hash(clip.skeleton),
+        rig_hash(clip.skeleton),
         _code_hash(),
         str(CACHE_FORMAT),
     ]

@@ -3,8 +3,10 @@
 Writes into its run directory: `config.yaml` (resolved), `splits.json` (every fold's test and
 training clip keys, written before anything is loaded), `metrics.json` (summary, per joint,
 per clip, per fold), `per_joint.csv`, `per_clip.csv` and TensorBoard events under `tb/`.
-`metrics.json` is written last and atomically: its presence means the job is done, so a rerun
-of a sweep skips it. `eval.dry_run=true` writes `config.yaml` and `splits.json` only.
+`metrics.json` is written last and atomically, with the hash of the job's resolved config and
+of the code and rig files it ran on (`provenance`): a rerun of a sweep reuses a finished job
+only when both match, and reruns it (saying why) when either changed or the file predates the
+check. `eval.dry_run=true` writes `config.yaml` and `splits.json` only.
 
 Protocol (stated oracles): folds hold out whole takes (or sources, `eval.group=source`); the
 pose layout is the canonical body's 21 joints, fitted on no data; the solver is given the test
@@ -15,6 +17,7 @@ the clip's markers (`eval.skeleton=template`, what a user without the subject's 
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import logging
 import os
@@ -31,7 +34,7 @@ from torch.utils.data import DataLoader
 from motionprior.data import canonical
 from motionprior.data.cache import load_canonical
 from motionprior.data.catalog import Catalog
-from motionprior.data.files import atomic_write
+from motionprior.data.files import atomic_write, code_hash
 from motionprior.data.io import save_bvh
 from motionprior.data.motion import Motion
 from motionprior.evaluation.corruption import corrupt_markers
@@ -56,6 +59,61 @@ from motionprior.recon.template import template_skeleton
 
 log = logging.getLogger(__name__)
 DONE = "metrics.json"
+# config keys that change where or how loudly a job runs, not what it computes
+_NOT_IDENTITY = {"paths": None, "eval": ("force", "progress", "threads", "dry_run")}
+
+
+def config_hash(cfg: DictConfig) -> str:
+    """SHA-1 (16 hex) of the resolved config, less the keys that do not change the result
+    (paths, eval.force / progress / threads / dry_run)."""
+    c = OmegaConf.to_container(cfg, resolve=True)
+    for group, keys in _NOT_IDENTITY.items():
+        if keys is None:
+            c.pop(group, None)
+        else:
+            for k in keys:
+                c.get(group, {}).pop(k, None)
+    return hashlib.sha1(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def job_code_hash() -> str:
+    """Hash of every source file of the package and of the config tree's rig and markerset
+    files (a job's numbers depend on all of them)."""
+    from motionprior.data.paths import config_dir
+
+    root = Path(__file__).resolve().parents[1]  # motionprior/
+    conf = config_dir()
+    files = sorted(root.rglob("*.py")) + sorted(root.rglob("*.yaml"))
+    files += sorted((conf / "rig").glob("*.yaml")) + sorted((conf / "markerset").glob("*.yaml"))
+    return code_hash(files)
+
+
+def provenance(cfg: DictConfig) -> dict:
+    """What a finished job must match to be reused: its config's and its code's hashes."""
+    return {"config": config_hash(cfg), "code": job_code_hash()}
+
+
+def reusable(cfg: DictConfig, out_dir: str | os.PathLike) -> dict | None:
+    """The finished job's metrics at `out_dir` when they were made by this config and this
+    code; None (and the reason logged and printed) when the job must run again."""
+    done = Path(out_dir) / DONE
+    if not done.exists() or cfg.eval.force or cfg.eval.dry_run:
+        return None
+    try:
+        found = json.loads(done.read_text())
+    except ValueError:
+        found = {}
+    was, now = found.get("provenance") or {}, provenance(cfg)
+    if was == now:
+        log.info("already done: %s", done)
+        return found
+    why = [k for k in ("config", "code") if was.get(k) != now[k]]
+    print(
+        f"rerunning {out_dir}: its metrics.json was made with another "
+        + (" and ".join(why) if was else "version (no provenance recorded)"),
+        flush=True,
+    )
+    return None
 
 
 def prior_config(cfg: DictConfig) -> dict | None:
@@ -108,13 +166,14 @@ def job_splits(cfg: DictConfig, cat: Catalog) -> list[Split]:
 
 
 def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
-    """Run (or skip, if already done) the job `cfg`; returns its metrics."""
+    """Run the job `cfg` (or reuse it, if done with the same config and code); returns its
+    metrics."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     done = out / DONE
-    if done.exists() and not cfg.eval.force and not cfg.eval.dry_run:
-        log.info("already done: %s", done)
-        return json.loads(done.read_text())
+    if (found := reusable(cfg, out)) is not None:
+        return found
+    prov = provenance(cfg)  # of the code this run starts with
     t_start = time.perf_counter()
     torch.set_num_threads(int(cfg.eval.threads) if cfg.eval.threads else torch.get_num_threads())
     atomic_write(out / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
@@ -125,7 +184,12 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
         splits = job_splits(cfg, cat)
     except TooFewTrainingTakes as e:
         # the cell has no answer under this protocol: say so in the table, not a crash
-        skipped = {"job": hparams, "skipped": str(e), "joints": list(canonical.JOINTS[1:])}
+        skipped = {
+            "job": hparams,
+            "skipped": str(e),
+            "joints": list(canonical.JOINTS[1:]),
+            "provenance": prov,
+        }
         atomic_write(out / "splits.json", json.dumps({"folds": [], "skipped": str(e)}))
         if not cfg.eval.dry_run:
             atomic_write(done, json.dumps(skipped, indent=1))
@@ -227,6 +291,7 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
         job={k: v for k, v in hparams.items()},
         folds=folds_info,
         wall_seconds=time.perf_counter() - t_start,
+        provenance=prov,
     )
     _write_csvs(out, s)
     if cfg.eval.save_bvh:

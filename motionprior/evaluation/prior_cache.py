@@ -1,8 +1,11 @@
 """Fitted priors cached on disk, keyed by the prior config, the training clips and the data.
 
 A fold's prior depends on: the prior's config (family, K, d, reg_covar, tol, max_iter, seed),
-the exact training clips (keys and content hashes), how windows are made (fps, window m,
-stride, cap) and the source code that fits it. The key is a hash of all of it; the prior
+the exact training clips in their order (keys and content hashes: the window cap's draw and
+k-means++ see them in order), the rig file (conf/rig/*.yaml) each was retargeted with, the pose
+layout (the featurizer's joints and the rotations of those it holds fixed), how windows are
+made (fps, window m, stride, cap) and the source code that fits it and builds its motions
+(priors/, features.py, ops/, the readers and retargeting). The key is a hash of all of it; the prior
 file and its featurizer/metadata JSON are written to temporary names and renamed, so an
 interrupted fit never leaves a file that looks finished. Concurrent jobs (a sweep on several
 processes or machines) asking for one key fit it once: the fit holds `<key>.lock` (filelock),
@@ -25,7 +28,7 @@ from filelock import FileLock
 
 import motionprior
 from motionprior import __version__
-from motionprior.data.cache import motion_sources
+from motionprior.data.cache import motion_sources, rig_hash
 from motionprior.data.catalog import Clip
 from motionprior.data.files import atomic_path, atomic_write, code_hash
 from motionprior.data.motion import Motion
@@ -81,18 +84,22 @@ def window_options(data: Mapping) -> dict:
 
 @lru_cache(maxsize=1)
 def _code_hash() -> str:
-    """Hash of the source that fits a prior (the priors package and the featurizer) and of
-    what the training motions depend on: editing any of it invalidates cached priors."""
+    """Hash of the source that fits a prior (the priors package, the featurizer, the ops it
+    calls) and of what the training motions depend on: editing any of it invalidates cached
+    priors."""
     root = Path(motionprior.__file__).parent
-    fitting = sorted((root / "priors").glob("*.py")) + [root / "features.py"]
+    fitting = sorted((root / "priors").glob("*.py")) + [root / "features.py", Path(__file__)]
     return code_hash(fitting, salt=code_hash(motion_sources()))
 
 
 def prior_key(prior_cfg: dict, clips: Sequence[Clip], data_cfg: dict) -> str:
+    """20 hex digits naming the prior fitted with `prior_cfg` on `clips` (in this order) with
+    `data_cfg` (including its "featurizer" layout), their rigs' files and this code."""
     blob = json.dumps(
         {
             "prior": prior_cfg,
-            "clips": sorted(f"{c.key}:{c.sha256 or c.frames}" for c in clips),
+            "clips": [f"{c.key}:{c.sha256 or c.frames}" for c in clips],
+            "rigs": {name: rig_hash(name) for name in sorted({c.skeleton for c in clips})},
             "data": data_cfg,
             "version": __version__,
             "code": _code_hash(),
@@ -118,12 +125,13 @@ def fit_or_load(
     data_cfg:   {"window", "stride", "max_windows", "fps", "seed"} and optionally "mirror",
                 "focus", "focus_stride" (training_windows, clip_strides; absent keys leave the
                 cache key as before).
-    featurizer: a fixed pose layout to fit on (default: fitted on these clips' motions).
+    featurizer: the pose layout to fit on (default: the canonical one, `PoseFeaturizer.canonical`).
     progress:   a progress bar over the EM iterations of a fit.
     """
     cache = Path(cache_dir)
     cache.mkdir(parents=True, exist_ok=True)
-    layout = {} if featurizer is None else {"featurizer": featurizer.state_dict()["moving"]}
+    featurizer = featurizer or PoseFeaturizer.canonical()
+    layout = {"featurizer": featurizer.state_dict()}  # its joints and the fixed rotations
     key = prior_key(prior_cfg or {"name": "none"}, clips, {**data_cfg, **layout})
     meta_path, prior_path = cache / f"{key}.json", cache / f"{key}.prior"
 
@@ -161,7 +169,7 @@ def _fit(
     clips: Sequence[Clip],
     load_motions: Callable[[Sequence[Clip]], list[Motion]],
     data_cfg: dict,
-    featurizer: PoseFeaturizer | None,
+    featurizer: PoseFeaturizer,
     on_iteration: Callable[[int, float], None] | None,
     progress: bool,
     key: str,
@@ -171,7 +179,7 @@ def _fit(
     """Fit the prior of `fit_or_load` and write it to the cache (prior file first, the
     metadata last: the metadata's presence means the entry is complete)."""
     motions = load_motions(clips)
-    feat = featurizer or PoseFeaturizer.fit(motions)
+    feat = featurizer
     info: dict = {
         "train_clips": len(clips),
         "train_frames": int(sum(m.num_frames for m in motions)),

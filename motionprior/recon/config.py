@@ -1,4 +1,9 @@
-"""Reconstruction settings (conf/recon/*.yaml): the energy's and the solver's."""
+"""Reconstruction settings (conf/recon/*.yaml): the energy's and the solver's.
+
+`ReconConfig`'s defaults are the one source of the solver's defaults: conf/recon/gn.yaml (the
+commands' default group) holds the same values, checked equal by tests/test_recon_config.py;
+conf/recon/lbfgs.yaml overrides only its solver's budget.
+"""
 
 from __future__ import annotations
 
@@ -15,12 +20,12 @@ class ReconConfig:
     prior_weight: float = 1.0
     use_orientation: bool = True
     solver: str = "gn"  # gn | lm (recon.solvers.gauss_newton) | batched | each (L-BFGS)
-    max_iter: int = 20
-    first_max_iter: int = 200  # the first frame starts cold
+    max_iter: int = 10  # trial steps per frame (warm frames converge in 1-2)
+    first_max_iter: int = 50  # the first frame starts cold
     first_starts: int = 64  # cold frames: solve from this many starts (prior means), keep the best
     history_size: int = 10
-    tolerance_grad: float = 1.0
-    tolerance_change: float = 1e-3
+    tolerance_grad: float = 1e-2  # stop where max |dE/dq| falls under this
+    tolerance_change: float = 0.1  # nats: stop once a step gains or mispredicts less
     extrapolate: bool = True  # warm start at q_{t-1} + (q_{t-1} - q_{t-2})
     gradient: str = "analytic"  # analytic (closed form through FK) | autograd (reference)
     damping: float = 1e-3  # gn/lm: initial Levenberg-Marquardt damping
