@@ -7,9 +7,10 @@
 The PNG shows one frame (default: the one with the largest mean error), the reconstruction
 coloured by per-joint position error over a grey ghost of the reference, from two views; the
 GIF animates the same overlay for a few seconds (kept under 2 MB). --reconstruct holds out the
-catalog's first CMU ASF walk (02_01), fits an fa prior (K=50, d=5) on the other walking clips
-(cached under runs/cache/priors), and reconstructs the clip's first 4 s at 120 Hz from its
-sparse6 markers with recon=gn, as `make table3` does. In --demo mode the
+catalog's first CMU ASF walk (02_01) as a take (its BVH twin of the same trial goes too), fits
+an fa prior (K=50, d=5) on the walking clips of every other take (cached under
+runs/cache/priors), and reconstructs the clip's first 4 s at 120 Hz from its sparse6 markers
+with recon=gn, as `make table3` does. In --demo mode the
 "reconstruction" is the catalog's CMU 02_01 walk with the right arm swung and the left knee
 bent by slowly varying angles, and the markers are sparse6 markers on the reference.
 """
@@ -55,6 +56,13 @@ def demo_motions(data_root: Path | None) -> tuple[Motion, Motion, np.ndarray]:
     return ref, rec, markers
 
 
+def held_out_split(walking) -> tuple:
+    """(test clip, training clips): the first CMU ASF walk, and every walking clip of another
+    take (the test clip's take may stand in two files, AMC and BVH: both are held out)."""
+    test = walking.select(skeleton="cmu-asf").clips[0]
+    return test, [c for c in walking.clips if c.take_id != test.take_id]
+
+
 def reconstructed_motions(data_root: Path | None, seconds: float = 4.0):
     """(reference, sparse6 reconstruction, markers (T, 6, 3)) of the catalog's CMU 02_01 walk."""
     import yaml
@@ -68,8 +76,7 @@ def reconstructed_motions(data_root: Path | None, seconds: float = 4.0):
 
     cat = Catalog.read(data_root or default_data_root())
     walking = cat.select(category="walking")
-    test = walking.select(skeleton="cmu-asf").clips[0]
-    train = [c for c in walking.clips if c.key != test.key]
+    test, train = held_out_split(walking)
 
     def load(clips):
         return load_canonical(cat, clips, 120, "runs/cache/motions", progress=False)
