@@ -20,7 +20,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from motionprior.data.catalog import Catalog, Clip, has_tpose_first_frame
-from motionprior.data.io import MotionFormatError, load_motion
+from motionprior.data.io import MotionFormatError, load_motion, save_bvh
 from motionprior.data.io.marker_files import read_marker_file
 from motionprior.data.io.recording import Recording
 from motionprior.data.motion import Motion
@@ -35,6 +35,33 @@ from motionprior.recon.physical_markers import PhysicalMarkerset
 from motionprior.recon.template import template_skeleton
 
 _Z_UP_TO_Y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+# standing heights (metres) a human body can have: outside, the file's units are wrong
+PLAUSIBLE_HEIGHT = (0.5, 2.5)
+MIN_CALIBRATION_FRAMES = 3  # calibrate() needs three frames' worth of marker samples
+
+
+def body_height(skeleton: Skeleton) -> float:
+    """Standing height (metres) of a canonical body in its T-pose: the head's top (its end
+    site) above the lower of the feet (toe ends, else the ankles)."""
+    pos = np.zeros((skeleton.num_joints, 3))
+    for j, p in enumerate(skeleton.parents):
+        pos[j] = skeleton.offsets[j] + (pos[p] if p >= 0 else 0.0)
+    pts = [pos] + [pos[j] + e for j, e in skeleton.end_sites.items()]
+    y = np.concatenate([np.atleast_2d(q) for q in pts])[:, 1]
+    return float(y.max() - y.min())
+
+
+def _check_plausible(motion: Motion, what: str, path: Path | str, hint: str = "") -> None:
+    """InputError where `motion` (canonical) has no frames or a body no human has."""
+    if motion.num_frames < 1:
+        raise InputError(f"{what} {path}: no frames (after dropping a T-pose frame)")
+    h = body_height(motion.skeleton)
+    lo, hi = PLAUSIBLE_HEIGHT
+    if not lo <= h <= hi:
+        raise InputError(
+            f"{what} {path}: its body is {h:.2f} m tall, outside {lo:g}-{hi:g} m: wrong length "
+            f"units? {hint or 'its rig YAML (conf/rig/) sets units: m, cm, mm, inch or cmu'}"
+        )
 
 
 @dataclass
@@ -45,6 +72,12 @@ class LoadedMotion:
     canonical: Motion  # on the canonical body
     tpose: TPose  # the native skeleton's T-pose (for from_canonical)
     key: str | None  # its catalog key, when the file is a catalog clip
+    units: str = "cm"  # the length unit to write it back in: what its rig reads it as
+
+    def save_native(self, motion: Motion, path: str | os.PathLike) -> None:
+        """Write `motion` (on the native skeleton) as a BVH in the input's own units, so that
+        reading it back with the same rig gives the same positions in metres."""
+        save_bvh(motion, path, units=self.units)
 
 
 @dataclass
@@ -164,7 +197,10 @@ def load_motion_file(
     except (KeyError, ValueError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
         raise InputError(f"{what} {path}: {msg}") from None
-    return LoadedMotion(native, canonical, tpose, clip.key if clip is not None else None)
+    # written back in the unit the rig reads (a rig that guesses reads centimetres back)
+    out_units = "cm" if units == "auto" else units
+    _check_plausible(canonical, what, path)
+    return LoadedMotion(native, canonical, tpose, clip.key if clip is not None else None, out_units)
 
 
 def load_recording(
@@ -234,6 +270,22 @@ def _markerset_hint(names: list[str]) -> str:
     return "choose the markerset with markerset=..., or rename the recording's markers"
 
 
+def _calibration_notes(path: str, frames: int, wanted: int) -> list[str]:
+    """A recording too short to calibrate on is an InputError; one shorter than
+    `calibration_frames` a note (the body is calibrated on fewer poses)."""
+    if frames < MIN_CALIBRATION_FRAMES:
+        raise InputError(
+            f"markers {path}: {frames} frame(s); calibrating a physical markerset needs at "
+            f"least {MIN_CALIBRATION_FRAMES} (calibration_frames={wanted})"
+        )
+    if frames < wanted:
+        return [
+            f"the recording has {frames} frames, fewer than calibration_frames={wanted}: the "
+            "body is calibrated on those (its bone lengths less certain)"
+        ]
+    return []
+
+
 def prepare_input(
     cfg: DictConfig,
     markerset: Markerset,
@@ -271,7 +323,9 @@ def prepare_input(
         ref = src.canonical
         if cfg.max_seconds:
             n = max(1, int(round(float(cfg.max_seconds) * ref.fps)))
-            src = LoadedMotion(src.native.slice(0, n), ref.slice(0, n), src.tpose, src.key)
+            src = LoadedMotion(
+                src.native.slice(0, n), ref.slice(0, n), src.tpose, src.key, src.units
+            )
             ref = src.canonical
         # the markers come from the input's own body; skeleton= (if given) is what the solve uses
         skeleton = body.canonical.skeleton if body is not None else ref.skeleton
@@ -316,6 +370,11 @@ def prepare_input(
         )
     if not np.isfinite(pos).all(-1).any():
         raise InputError(f"{cfg.markers}: every marker sample is missing")
+    if physical is not None and cfg.calibration_frames:
+        notes = [
+            *notes,
+            *_calibration_notes(cfg.markers, pos.shape[0], int(cfg.calibration_frames)),
+        ]
     prep = Prepared(Path(cfg.markers).stem, rec.fps, pos, rot, None, notes=list(notes))
     if abs(rec.fps - prior_fps) > 1e-6 * prior_fps:
         prep.notes.append(
@@ -343,6 +402,12 @@ def prepare_input(
         prep.skeleton = prep.reference.skeleton
     else:
         prep.skeleton, scale = template_skeleton(pos, markerset)
+        h, (lo, hi) = body_height(prep.skeleton), PLAUSIBLE_HEIGHT
+        if not lo <= h <= hi:
+            raise InputError(
+                f"markers {cfg.markers}: the markers span a body {h:.2f} m tall, outside "
+                f"{lo:g}-{hi:g} m: wrong length units? (markers_units=m|cm|mm)"
+            )
         if physical is None or not cfg.calibration_frames:
             prep.notes.append(
                 f"no skeleton= given: the template body scaled by {scale:.3f} to the markers "

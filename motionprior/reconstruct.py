@@ -320,7 +320,7 @@ def reconstruct(cfg: DictConfig) -> dict:
     if prep.source is not None:
         src = prep.source
         native = from_canonical(result, src.tpose, src.native.skeleton)
-        save_bvh(native, out / "reconstruction_native.bvh")
+        src.save_native(native, out / "reconstruction_native.bvh")  # in the input's units
         written["native_bvh"] = str(out / "reconstruction_native.bvh")
     solver_stats = {
         "solver": rcfg.solver,

@@ -6,9 +6,10 @@
 
 --color-by-error (two motions) colours the second motion's joints by their distance to the
 first's joints of the same name, in cm, frame by frame, on a scale of 0 to --error-max (25 cm,
-as reconstruction.gif). Two motions on different rigs (a native BVH and motionprior's
-canonical-body reconstruction.bvh) are both retargeted to the canonical body first, as the
-catalog loads clips (a T-pose first frame dropped). Markers are drawn (as diamonds) only with
+as reconstruction.gif). Two motions on different rigs (a native BVH or AMC and motionprior's
+canonical-body reconstruction.bvh, even where a few joint names happen to agree) are both
+retargeted to the canonical body first, as the catalog loads clips (a T-pose first frame
+dropped), and compared on its 22 joints. Markers are drawn (as diamonds) only with
 --markers: a marker recording (.csv or .npz, motionprior.data.io.recording) or an NPZ with
 `positions` (T, M, 3) in metres, T the first motion's frames, and optionally `names` (M,).
 Bad input ends with a one-line error and exit status 1 (2 for bad arguments).
@@ -162,13 +163,16 @@ def _fit_markers(markers: np.ndarray, frames: int) -> tuple[np.ndarray, str | No
     )
 
 
-def _no_shared_joints(a: Motion, b: Motion) -> bool:
-    return not set(a.skeleton.joint_names) & set(b.skeleton.joint_names)
+def _same_rig(a: Motion, b: Motion) -> bool:
+    """Whether the two motions have the same joints (then compared joint by joint as they
+    are); otherwise both go to the canonical body, so that every joint is compared."""
+    return list(a.skeleton.joint_names) == list(b.skeleton.joint_names)
 
 
-def _canonical(motion: Motion, path: str, asf: str | None) -> Motion:
+def _canonical(motion: Motion, path: str, asf: str | None, shared: str = "") -> Motion:
     """`motion` on the canonical body (as the catalog loads it: rig detected from the joint
-    names, a T-pose first frame dropped); unchanged if it already is on it."""
+    names, a T-pose first frame dropped); unchanged if it already is on it. `shared`: how
+    the two motions' joint names compare, for the error message."""
     if list(motion.skeleton.joint_names) == list(canonical.JOINTS):
         return motion
     from motionprior.errors import InputError as LoadError
@@ -178,8 +182,8 @@ def _canonical(motion: Motion, path: str, asf: str | None) -> Motion:
         return load_motion_file(path, "motion", asf=asf).canonical
     except LoadError as e:
         raise InputError(
-            f"the two motions share no joint names and {path} cannot be retargeted to the "
-            f"canonical body ({e})"
+            f"the two motions are on different skeletons{shared} and {path} cannot be "
+            f"retargeted to the canonical body ({e})"
         ) from None
 
 
@@ -209,11 +213,17 @@ def run(args: argparse.Namespace) -> int:
         m = load_motion(path, asf=args.asf)
         m.name = Path(path).stem
         motions.append(m)
-    if args.color_by_error and _no_shared_joints(*motions):
+    if args.color_by_error and not _same_rig(*motions):
+        common = set(motions[0].skeleton.joint_names) & set(motions[1].skeleton.joint_names)
+        shared = f" (they share {len(common)} joint names)" if common else " (share no joint names)"
         motions = [
-            _canonical(m, path, args.asf) for m, path in zip(motions, args.motions, strict=True)
+            _canonical(m, path, args.asf, shared)
+            for m, path in zip(motions, args.motions, strict=True)
         ]
-        print("note: the two motions share no joint names: both retargeted to the canonical body")
+        print(
+            "note: the two motions are on different skeletons: both retargeted to the "
+            f"canonical body, compared on its {len(canonical.JOINTS)} joints"
+        )
     markers = load_markers(args.markers) if args.markers else None
 
     # the part asked for, frame ranges per motion (they may have different rates)

@@ -81,6 +81,11 @@ def compare_positions(reference: Motion, other: Motion, unit: str = "cm") -> Com
             "(e.g. Catalog.load) to compare them"
         )
     unmatched = [n for n in oth_names if n not in ref_index]
+    if len(pairs) < len(oth_names) / 2:
+        notes.append(
+            f"only {len(pairs)} of {len(oth_names)} joints share a name: the two are on "
+            "different skeletons (retarget both to the canonical body to compare every joint)"
+        )
     if unmatched:
         notes.append(f"{len(unmatched)} joint(s) without a match left uncoloured: {unmatched}")
     t = min(reference.num_frames, other.num_frames)

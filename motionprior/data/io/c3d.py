@@ -20,12 +20,15 @@ Reading (`read_c3d`) turns the file into the canonical world frame: metres, Y up
   has it.
 
 Malformed files raise `MotionFormatError` (one line naming the file); nothing is returned
-from a file that could not be read completely.
+from a file that could not be read completely: ezc3d reads a truncated file's whole frames and
+lowers its frame count to match, so the frame count of the file's own header (first and last
+frame, read here) is checked against the frames read.
 """
 
 from __future__ import annotations
 
 import os
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +66,26 @@ def _up_option(up: str) -> tuple[str, str]:
     if u not in ("y", "z"):
         raise ValueError(f"up must be y or z, got {up!r}")
     return ("+X", "+Z") if u == "z" else ("+X", "+Y")
+
+
+_MAX_HEADER_FRAME = 65535  # a 16-bit header word: longer files say their length elsewhere
+
+
+def header_frames(path: str | os.PathLike) -> int | None:
+    """The number of frames the C3D header (its first 512-byte block) declares: last frame -
+    first frame + 1 (16-bit words 4 and 5, big-endian on MIPS files); None where the header
+    is not a C3D header or the count does not fit its 16 bits."""
+    with open(path, "rb") as f:
+        head = f.read(512)
+        if len(head) < 512 or head[1] != 0x50:
+            return None
+        f.seek((head[0] - 1) * 512 + 3)  # the parameter section's processor type byte
+        proc = f.read(1)
+    words = struct.unpack((">" if proc == b"\x56" else "<") + "256H", head)
+    first, last = words[3], words[4]
+    if last >= _MAX_HEADER_FRAME or last < first:
+        return None
+    return last - first + 1
 
 
 def _param(params: dict, group: str, name: str):
@@ -111,6 +134,11 @@ def read_c3d(
     if pts.ndim != 3 or pts.shape[0] < 3 or pts.shape[1] == 0 or pts.shape[2] == 0:
         raise MotionFormatError(path, f"no marker data (points array {pts.shape})")
     M, T = pts.shape[1], pts.shape[2]
+    declared = header_frames(path)
+    if declared is not None and T < declared:
+        raise MotionFormatError(
+            path, f"truncated: its header declares {declared} frames, the file holds {T}"
+        )
     labels = labels[:M]
     if len(labels) < M:
         raise MotionFormatError(path, f"{M} points but only {len(labels)} POINT:LABELS")
