@@ -213,7 +213,7 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
     rng = np.random.default_rng(cfg.eval.seed)
     # One pose layout for every job (all 21 joints; fitted on no clips, so no test clip shapes
     # it), so that all folds' sequences are reconstructed in one batch, each with its prior.
-    feat = PoseFeaturizer.full(len(canonical.JOINTS))
+    feat = PoseFeaturizer.canonical()
     priors, items, folds_info = [], [], []
     for g, split in enumerate(splits):
         print(

@@ -17,9 +17,12 @@ template: |
     data.fps=F            rate the clips are resampled to (default 120)
     data.max_windows=N    at most N training windows (random subset; default 60000)
     data.root=DIR         data root holding catalog.csv (default $$MOTIONPRIOR_DATA or ../shared/data)
+    exclude=[A,B]         hold takes out of the fit: take ids (catalog `take`), clip keys or
+                          motion files (matched by path or content); every file of a take goes
     out=DIR               where to write (default runs/priors/<prior>-<category>-<db>)
 
-  Writes prior.pt, featurizer.json (the pose layout; keep it beside prior.pt) and TensorBoard
+  Writes prior.pt, featurizer.json (the pose layout: root tilt + the 21 canonical joints, the
+  same in every command; the training and excluded clips; keep it beside prior.pt) and TensorBoard
   events (tb/) into out, and prints the path. Use the prior with
   `motionprior-reconstruct prior_file=<out>/prior.pt ...` or examples/replay_stream.py --prior.
 
