@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 export MOTIONPRIOR_DATA ?= $(abspath ../shared/data)
+# results of the make targets under this checkout (runs/), not the per-user folder
+export MOTIONPRIOR_RUNS ?= $(abspath runs)
 
 .PHONY: install test test-fast lint bench bench-gpu smoke table2 table3 table3-loo table3-source table3-template splits sweep-kd robustness clean
 

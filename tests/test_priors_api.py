@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import math
 import warnings
-from pathlib import Path
 
 import pytest
 import torch
 from omegaconf import OmegaConf
 from prior_windows import real_windows
 
+from motionprior.data.paths import config_dir
 from motionprior.priors import (
     PRIORS,
     ConvergenceWarning,
@@ -22,7 +22,7 @@ from motionprior.priors import (
     select_model,
 )
 
-CONF = Path(__file__).resolve().parents[1] / "conf" / "prior"
+CONF = config_dir() / "prior"
 
 
 @pytest.fixture(scope="module")

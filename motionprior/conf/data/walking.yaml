@@ -3,7 +3,7 @@
 #   self  = a prior fit on the other walking clips; whole = on every other clip of the catalog.
 category: walking
 db: self
-root: ${oc.env:MOTIONPRIOR_DATA,../shared/data}
+root: ${mp_data_root:}   # $MOTIONPRIOR_DATA, else ~/.local/share/motionprior/data
 catalog: null          # null: ${data.root}/catalog.csv
 fps: 120               # the paper's rate; every clip is resampled to it
 train_stride: 4        # every 4th window of a clip trains the prior (120 Hz is redundant)
