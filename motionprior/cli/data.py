@@ -98,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from motionprior.cli.overrides import hydra_style
+
+    argv = hydra_style(sys.argv[1:] if argv is None else argv, {"--root", "--catalog"})
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -19,6 +19,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
+from motionprior.cli.overrides import run_checked
 from motionprior.cli.validate import (
     ConfigError,
     check_eval_config,
@@ -32,7 +33,7 @@ PROG = "motionprior-eval"
 
 
 @hydra.main(config_path=str(config_dir()), config_name="config", version_base="1.3")
-def main(cfg: DictConfig) -> float:
+def _app(cfg: DictConfig) -> float:
     out = hydra_run_dir()
     errors = (ConfigError, ValueError, FileNotFoundError)
     with guard(PROG, out, errors, cfg.paths.runs, results=("metrics.json",)):
@@ -51,6 +52,11 @@ def main(cfg: DictConfig) -> float:
         f"over {metrics['clips']} clips; wrote {Path(out) / 'metrics.json'}"
     )
     return float(metrics["err_deg"])
+
+
+def main() -> None:
+    """The console script: the overrides checked (one line, exit 2), then Hydra's app."""
+    run_checked(PROG, "config", _app)
 
 
 if __name__ == "__main__":

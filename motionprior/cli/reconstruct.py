@@ -29,6 +29,7 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
+from motionprior.cli.overrides import run_checked
 from motionprior.cli.validate import check_reconstruct_config, checked, guard, hydra_run_dir
 from motionprior.data.paths import config_dir
 
@@ -36,13 +37,18 @@ PROG = "motionprior-reconstruct"
 
 
 @hydra.main(config_path=str(config_dir()), config_name="reconstruct", version_base="1.3")
-def main(cfg: DictConfig) -> None:
+def _app(cfg: DictConfig) -> None:
     with guard(PROG, hydra_run_dir(), runs_root=cfg.paths.runs, results=("reconstruction.bvh",)):
         checked(check_reconstruct_config, cfg)  # a bad option ends before torch is imported
         # imported here, not at the top, so that --help and a bad option answer at once
         from motionprior.reconstruct import reconstruct
 
         reconstruct(cfg)
+
+
+def main() -> None:
+    """The console script: the overrides checked (one line, exit 2), then Hydra's app."""
+    run_checked(PROG, "reconstruct", _app)
 
 
 if __name__ == "__main__":

@@ -333,10 +333,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--idle-timeout", type=float, default=10.0, help="stop after idle seconds")
     ap.add_argument("--report", type=float, default=1.0, help="print figures every N seconds")
     ap.add_argument("--record", help="write the solved frames as BVH")
-    args = ap.parse_args(argv)
+    from motionprior.cli.overrides import check_group, hydra_style
+
+    flags = {f for a in ap._actions for f in a.option_strings}
+    args = ap.parse_args(hydra_style(sys.argv[1:] if argv is None else argv, flags))
     import torch
 
-    from motionprior.errors import InputError
+    from motionprior.errors import ConfigError, InputError
     from motionprior.inputs import load_motion_file
     from motionprior.recon.markers import load_markerset
     from motionprior.recon.reconstructor import Reconstructor
@@ -348,6 +351,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         listen = _address(args.listen, "--listen")
         send = _address(args.send, "--send") if args.send else None
+        check_group("--markerset", "markerset", args.markerset)
+        check_group("--recon", "recon", args.recon)
         try:
             ms = load_markerset(args.markerset)
         except (KeyError, ValueError) as e:
@@ -362,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
         rec = Reconstructor(feat, prior, ms, skeleton, cfg)
         stream = StreamingReconstructor(rec, skeleton, args.max_iter)
         server = LiveServer(stream, listen, send, args.orientations)
-    except (InputError, ValueError, OSError) as e:
+    except (ConfigError, ValueError, OSError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
     print(
