@@ -105,6 +105,7 @@ def check_data(data: DictConfig) -> None:
     positive("data.fps", data.fps)
     integer("data.train_stride", data.train_stride)
     integer("data.max_windows", data.max_windows, allow_none=True)
+    integer("data.limit", data.get("limit"), allow_none=True)
 
 
 def check_prior(prior: DictConfig) -> None:
@@ -179,14 +180,15 @@ def check_eval_config(cfg: DictConfig) -> None:
     check_eval(cfg.eval)
 
 
-def check_reconstruct_config(cfg: DictConfig) -> None:
-    """conf/reconstruct.yaml: inputs present, corruption and output options in range."""
+def check_reconstruct_config(cfg: DictConfig, in_memory: bool = False) -> None:
+    """conf/reconstruct.yaml: inputs present, corruption and output options in range.
+    in_memory: the recording `markers=` names is given in memory (no file to check)."""
     if bool(cfg.input) == bool(cfg.markers):
         raise ConfigError(
             "give exactly one input: input=<motion file .bvh|.amc> or markers=<recording .csv|.npz>"
         )
     for key in ("input", "markers", "reference", "skeleton", "prior_file", "asf"):
-        if cfg[key]:
+        if cfg[key] and not (in_memory and key == "markers"):
             existing_file(key, cfg[key])
     if not cfg.prior_file:  # the prior is fitted on catalog clips
         check_data(cfg.data)

@@ -20,7 +20,7 @@ from motionprior.errors import ConfigError
 from motionprior.evaluation.prior_cache import clip_strides, training_windows, window_options
 from motionprior.evaluation.protocol import database_clips
 from motionprior.features import PoseFeaturizer
-from motionprior.priors import build_prior
+from motionprior.priors import build_prior, save_prior
 
 
 def fit(cfg: DictConfig) -> Path:
@@ -34,6 +34,8 @@ def fit(cfg: DictConfig) -> Path:
     if not clips:
         known = sorted({c.category for c in cat.clips})
         raise ConfigError(f"data.category={cfg.data.category}: no such category (known: {known})")
+    if cfg.data.get("limit"):  # a quick try: the first clips of the selection, only those read
+        clips = clips[: int(cfg.data.limit)]
     out.mkdir(parents=True, exist_ok=True)
     motions = load_canonical(cat, clips, cfg.data.fps, Path(cfg.paths.cache) / "motions")
     feat = PoseFeaturizer.fit(motions)
@@ -66,8 +68,6 @@ def fit(cfg: DictConfig) -> Path:
     prior.fit(X, verbose=True, on_iteration=lambda it, v: writer.add_scalar(tag, v, it))
     writer.add_scalar("fit/train_loglik", float(prior.train_loglik_), len(prior.history))
     writer.close()
-    with atomic_path(out / "prior.pt") as tmp:
-        prior.save(tmp)
     meta = {
         "featurizer": feat.state_dict(),
         "prior": OmegaConf.to_container(cfg.prior, resolve=True),
@@ -78,7 +78,9 @@ def fit(cfg: DictConfig) -> Path:
         "history": [float(v) for v in prior.history],
         "train_loglik": float(prior.train_loglik_),
     }
-    atomic_write(out / "featurizer.json", json.dumps(meta, indent=1))
+    with atomic_path(out / "prior.pt") as tmp:  # self-describing: Prior.load(prior.pt)
+        save_prior(prior, tmp, meta)
+    atomic_write(out / "featurizer.json", json.dumps(meta, indent=1))  # for older readers
     stop = "converged" if prior.converged_ else "stopped at prior.max_iter"
     print(
         f"{prior.n_iter_} EM iterations ({stop}); training mean log-likelihood "

@@ -15,6 +15,9 @@ from __future__ import annotations
 
 import json
 import os
+import sys
+import types
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +48,7 @@ from motionprior.inputs import (
     read_catalog,
 )
 from motionprior.priors import MixturePrior, load_prior
+from motionprior.priors.bundle import read_meta
 from motionprior.recon.calibration import calibrate
 from motionprior.recon.markers import Markerset, load_markerset, markerset_from_dict
 from motionprior.recon.physical_markers import (
@@ -58,18 +62,18 @@ from motionprior.viz import render
 
 
 def saved_prior_meta(path: Path, what: str = "prior_file") -> dict:
-    """featurizer.json beside a saved prior: featurizer state, window, data (fps), clips."""
-    meta_path = path.parent / "featurizer.json"
-    if not meta_path.is_file():
-        raise InputError(
-            f"{what} {path}: no featurizer.json beside it (motionprior-fit writes both)"
-        )
+    """What a saved prior says of itself (priors.bundle.read_meta: inside prior.pt, or an older
+    file's featurizer.json beside it): featurizer state, window, data (fps), clips."""
     try:
-        meta = json.loads(meta_path.read_text())
-        meta["featurizer"]["moving"]
-    except (ValueError, KeyError, TypeError) as e:
-        raise InputError(f"{meta_path}: not a motionprior-fit featurizer.json ({e})") from None
-    return meta
+        return read_meta(path)
+    except ValueError as e:
+        raise InputError(f"{what} {' '.join(str(e).split())}") from None
+    except Exception as e:  # torch.load raises many kinds on a file that is not a prior
+        first = (str(e).splitlines() or [type(e).__name__])[0]
+        raise InputError(
+            f"{what} {path}: not a prior file of motionprior-fit (prior.pt, featurizer.json "
+            f"beside older ones): {first}"
+        ) from None
 
 
 def load_saved_prior(
@@ -192,24 +196,36 @@ def calibrate_physical(
     return load_markerset(str(cfg.virtual))
 
 
+@dataclass
+class Solved:
+    """A solved take: the motion on the canonical body and how the solver did.
+
+    motion: (T, J, 3, 3) local rotations and (T, 3) root on prep.skeleton; iters (T,) and
+    latency (T,) seconds per frame; missing (T, M) the marker samples absent."""
+
+    motion: Motion
+    markerset: Markerset
+    solver: str
+    iters: np.ndarray
+    latency: np.ndarray
+    missing: np.ndarray
+
+
 def reconstruct(cfg: DictConfig) -> dict:
-    """Reconstruct the input of `cfg` (conf/reconstruct.yaml); returns what was written.
+    """Reconstruct the input of `cfg` (conf/reconstruct.yaml) and write it into `cfg.out`;
+    returns what was written (and the metrics, with a reference).
 
-    Raises InputError for bad inputs (main() prints it in one line and exits non-zero).
+    The steps (each a function below): read the input, get the prior, solve, write. Raises
+    InputError for bad inputs (main() prints it in one line and exits non-zero).
     """
-    # fail fast, before any prior is fitted: bad values, files that are not there, a malformed
-    # recording
-    try:
-        checked(check_reconstruct_config, cfg)
-    except ConfigError as e:  # reconstruct() raises InputError for every bad input
-        raise InputError(str(e)) from None
-    recording = None
-    if cfg.markers and not cfg.input:
-        up = cfg.markers_up if in_world_frame(cfg.markers) else None
-        recording = load_recording(cfg.markers, cfg.markers_units, up)
-    if cfg.threads:
-        torch.set_num_threads(int(cfg.threads))
+    prep, markerset, physical, catalog, meta = read_input(cfg)
+    prior, feat, recon, prior_info = get_prior(cfg, prep, catalog, meta)
+    solved = solve(cfg, prep, markerset, physical, prior, feat, recon)
+    return write_outputs(cfg, prep, solved, physical, feat, prior_info)
 
+
+def markerset_of(cfg: DictConfig) -> tuple[Markerset, PhysicalMarkerset | None]:
+    """The markerset of `cfg.markerset` (a physical set as its labels) and the physical set."""
     physical = None
     try:
         ms_cfg = OmegaConf.to_container(cfg.markerset, resolve=True)
@@ -222,9 +238,29 @@ def reconstruct(cfg: DictConfig) -> dict:
         raise InputError(f"markerset: {e}") from None
     if cfg.virtual and physical is None:
         raise InputError(f"virtual={cfg.virtual} needs a physical markerset (e.g. cmu41)")
-    recon = OmegaConf.to_container(cfg.recon, resolve=True)
+    return markerset, physical
 
-    # 1. what the prior needs to know first (its frame rate), then the input, checked early
+
+def read_input(cfg: DictConfig, recording: Recording | None = None):
+    """Step 1: check the options, read the input (a motion file or a recording; `recording`:
+    one already in memory, for markers=), before any prior is fitted.
+
+    Returns (Prepared, markerset, physical set or None, catalog or None, the saved prior's
+    meta or None)."""
+    # fail fast, before any prior is fitted: bad values, files that are not there, a malformed
+    # recording
+    in_memory = recording is not None
+    try:
+        checked(lambda c: check_reconstruct_config(c, in_memory), cfg)
+    except ConfigError as e:  # reconstruct() raises InputError for every bad input
+        raise InputError(str(e)) from None
+    if recording is None and cfg.markers and not cfg.input:
+        up = cfg.markers_up if in_world_frame(cfg.markers) else None
+        recording = load_recording(cfg.markers, cfg.markers_units, up)
+    if cfg.threads:
+        torch.set_num_threads(int(cfg.threads))
+    markerset, physical = markerset_of(cfg)
+    # what the prior needs to know first (its frame rate), then the input, checked early
     meta = None
     if cfg.prior_file:
         prior_path = existing_file("prior_file", cfg.prior_file, option=False, error=InputError)
@@ -236,10 +272,15 @@ def reconstruct(cfg: DictConfig) -> dict:
     prep = prepare_input(cfg, markerset, prior_fps, catalog, recording, physical)
     if catalog is not None and prep.held_out:  # a held-out clip's twins (same take) go too
         prep.held_out = catalog.with_takes(prep.held_out)
+    return prep, markerset, physical, catalog, meta
 
-    # 2. the prior
+
+def get_prior(cfg: DictConfig, prep: Prepared, catalog: Catalog | None, meta: dict | None):
+    """Step 2: the saved prior (`prior_file=`), or one fitted on the catalog minus the input's
+    takes and cached. Returns (prior or None, featurizer, recon options, what to report)."""
+    recon = OmegaConf.to_container(cfg.recon, resolve=True)
     if cfg.prior_file:
-        prior, feat, window, _ = load_saved_prior(prior_path, meta)
+        prior, feat, window, _ = load_saved_prior(cfg.prior_file, meta)
         if window != recon["window"]:
             prep.notes.append(f"recon.window set to the prior's window {window}")
             recon["window"] = window
@@ -249,37 +290,50 @@ def reconstruct(cfg: DictConfig) -> dict:
                 f"the prior was trained on {sorted(prep.held_out & trained)}: "
                 "errors are optimistic (not a held-out clip)"
             )
-        prior_info = {"prior_file": str(prior_path), "prior": meta.get("prior")}
-    else:
-        clips = training_clips(cfg, catalog, prep.held_out)
-        prior_cfg = OmegaConf.to_container(cfg.prior, resolve=True)
-        prior_cfg = None if prior_cfg["name"] == "none" else prior_cfg
-        data_cfg = {
-            "fps": cfg.data.fps,
-            "window": recon["window"],
-            "stride": cfg.data.train_stride,
-            "max_windows": cfg.data.max_windows,
-            "seed": cfg.seed,
-            **window_options(cfg.data),
-        }
-        cache = Path(cfg.paths.cache)
+        info = {"prior_file": str(Path(cfg.prior_file).expanduser()), "prior": meta.get("prior")}
+        return prior, feat, recon, info
+    clips = training_clips(cfg, catalog, prep.held_out)
+    prior_cfg = OmegaConf.to_container(cfg.prior, resolve=True)
+    prior_cfg = None if prior_cfg["name"] == "none" else prior_cfg
+    data_cfg = {
+        "fps": cfg.data.fps,
+        "window": recon["window"],
+        "stride": cfg.data.train_stride,
+        "max_windows": cfg.data.max_windows,
+        "seed": cfg.seed,
+        **window_options(cfg.data),
+    }
+    cache = Path(cfg.paths.cache)
 
-        def load(cl):
-            return load_canonical(catalog, cl, cfg.data.fps, cache / "motions", cfg.progress)
+    def load(cl):
+        return load_canonical(catalog, cl, cfg.data.fps, cache / "motions", cfg.progress)
 
-        name = prior_cfg["name"] if prior_cfg else "no"
-        print(f"{name} prior on {len(clips)} clips ({cfg.data.category}, db={cfg.data.db})")
-        try:
-            prior, feat, info = fit_or_load(prior_cfg, clips, load, data_cfg, cache / "priors")
-        except (FileNotFoundError, KeyError, ValueError) as e:
-            raise InputError(f"fitting the prior: {e}") from None
-        print(f"  {'loaded from cache' if info['cached'] else 'fitted'} ({info['key']})")
-        prior_info = {
-            "prior": prior_cfg,
-            "train_clips": len(clips),
-            "held_out": sorted(prep.held_out | {str(k) for k in cfg.train.exclude}),
-            **{k: v for k, v in info.items() if k in ("key", "cached", "train_windows")},
-        }
+    name = prior_cfg["name"] if prior_cfg else "no"
+    print(f"{name} prior on {len(clips)} clips ({cfg.data.category}, db={cfg.data.db})")
+    try:
+        prior, feat, fitted = fit_or_load(prior_cfg, clips, load, data_cfg, cache / "priors")
+    except (FileNotFoundError, KeyError, ValueError) as e:
+        raise InputError(f"fitting the prior: {e}") from None
+    print(f"  {'loaded from cache' if fitted['cached'] else 'fitted'} ({fitted['key']})")
+    info = {
+        "prior": prior_cfg,
+        "train_clips": len(clips),
+        "held_out": sorted(prep.held_out | {str(k) for k in cfg.train.exclude}),
+        **{k: v for k, v in fitted.items() if k in ("key", "cached", "train_windows")},
+    }
+    return prior, feat, recon, info
+
+
+def solve(
+    cfg: DictConfig,
+    prep: Prepared,
+    markerset: Markerset,
+    physical: PhysicalMarkerset | None,
+    prior: MixturePrior | None,
+    feat: PoseFeaturizer,
+    recon: dict,
+) -> Solved:
+    """Step 3: calibrate a physical set's subject, then solve the take frame by frame."""
     if physical is not None:
         markerset = calibrate_physical(cfg, prep, physical, feat, prior, recon)
     try:
@@ -289,8 +343,6 @@ def reconstruct(cfg: DictConfig) -> dict:
         raise InputError(f"recon: {e}") from None
     for note in prep.notes:
         print(f"note: {note}")
-
-    # 3. the solve, frame by frame
     T, M = prep.positions.shape[:2]
     missing = ~np.isfinite(prep.positions).all(-1)
     print(
@@ -301,11 +353,33 @@ def reconstruct(cfg: DictConfig) -> dict:
     local, root, iters, latency = reconstruct_frames(
         reconstructor, prep.skeleton, prep.positions, prep.rotations, cfg.progress
     )
+    motion = Motion(prep.name, prep.fps, prep.skeleton, root, local)
+    return Solved(motion, markerset, rcfg.solver, iters, latency, missing)
 
-    # 4. outputs
+
+def solver_summary(solved: Solved) -> dict:
+    """Iterations and latency of the warm frames (the first starts cold with its own budget)."""
+    T, lat = len(solved.latency), solved.latency
+    return {
+        "solver": solved.solver,
+        "iterations_per_frame": float(solved.iters.mean()),
+        "max_iterations": int(solved.iters.max()),
+        **latency_summary(lat[1:] if T > 1 else lat, solved.motion.fps),
+    }
+
+
+def write_outputs(
+    cfg: DictConfig,
+    prep: Prepared,
+    solved: Solved,
+    physical: PhysicalMarkerset | None,
+    feat: PoseFeaturizer,
+    prior_info: dict,
+) -> dict:
+    """Step 4: the BVH files, the metrics against a reference, the video, into `cfg.out`."""
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    result = Motion(prep.name, prep.fps, prep.skeleton, root, local)
+    result, missing = solved.motion, solved.missing
     written = {"bvh": str(out / "reconstruction.bvh")}
     save_bvh(result, out / "reconstruction.bvh")
     if prep.source is not None:
@@ -313,25 +387,22 @@ def reconstruct(cfg: DictConfig) -> dict:
         native = from_canonical(result, src.tpose, src.native.skeleton)
         save_bvh(native, out / "reconstruction_native.bvh")
         written["native_bvh"] = str(out / "reconstruction_native.bvh")
-    solver_stats = {
-        "solver": rcfg.solver,
-        "iterations_per_frame": float(iters.mean()),
-        "max_iterations": int(iters.max()),
-        # latency of the warm frames: the first starts cold with its own budget
-        **latency_summary(latency[1:] if T > 1 else latency, prep.fps),
-    }
+    solver_stats = solver_summary(solved)
     summary: dict = {"outputs": written, "solver": solver_stats}
     if prep.reference is not None:
         # a physical set's body is calibrated: joint positions come from it
         errs = sequence_errors(
-            prep.reference, local, root, prep.skeleton if physical is not None else None
+            prep.reference,
+            result.local_rotations,
+            result.root_positions,
+            prep.skeleton if physical is not None else None,
         )
         metrics = summarize([errs], list(feat.moving), list(canonical.JOINTS))
         metrics.pop("per_clip_deg", None)
         metrics.update(
             input=str(cfg.input or cfg.markers),
             reference=prep.reference.name,
-            markerset=markerset.name,
+            markerset=solved.markerset.name,
             fps=prep.fps,
             missing_fraction=float(missing.mean()),
             orientations=prep.rotations is not None,
@@ -387,3 +458,18 @@ def _video(
     else:
         render([result], path, labels=["reconstruction"], markers=markers, max_seconds=secs)
     return path
+
+
+class _CallableModule(types.ModuleType):
+    """`motionprior.reconstruct` is this module once it is imported (the package attribute
+    the import system sets) and the one-call API (motionprior.api.reconstruct) before: calling
+    the module calls the API, so `motionprior.reconstruct(markers, prior=...)` is the same
+    call either way."""
+
+    def __call__(self, *args, **kwargs):
+        from motionprior.api import reconstruct as api_reconstruct
+
+        return api_reconstruct(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

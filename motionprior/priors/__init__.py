@@ -9,6 +9,7 @@ shared s, r, uniform weights), isotropic (s^2 I), diag, full.
 """
 
 from motionprior.priors.base import MixturePrior
+from motionprior.priors.bundle import Prior
 from motionprior.priors.diag import DiagonalPrior
 from motionprior.priors.fa import FactorAnalyzerPrior
 from motionprior.priors.full import FullPrior
@@ -31,6 +32,7 @@ __all__ = [
     "best",
     "format_table",
     "MixturePrior",
+    "Prior",
     "LowRankMixture",
     "FactorAnalyzerPrior",
     "PPCAPrior",

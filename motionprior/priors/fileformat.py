@@ -1,5 +1,7 @@
 """The prior file: one torch.save dict holding the family name, its config, the float64 buffers
-and the fit history (no pickled code). save_prior writes it; io.load_prior reads it back.
+and the fit history (no pickled code), and optionally `meta`: what the prior was fitted on
+(pose layout, window, data options, training clips; see priors.bundle.Prior), so the file
+describes itself. save_prior writes it; io.load_prior reads it back.
 
 Imports nothing from the rest of motionprior.priors, so the base class can save itself
 without a cycle (base -> fileformat; io -> fileformat, registry -> families -> base)."""
@@ -14,12 +16,14 @@ import torch
 FORMAT = "motionprior.prior/1"
 
 
-def save_prior(prior: Any, path: str | os.PathLike) -> None:
+def save_prior(prior: Any, path: str | os.PathLike, meta: dict | None = None) -> None:
     """Write a fitted MixturePrior to `path`; load_prior(path) reproduces its log_prob bit for
-    bit."""
+    bit. meta: plain values (str, numbers, lists, dicts) stored beside it."""
     prior._require_fitted()
+    extra = {"meta": meta} if meta is not None else {}
     torch.save(
         {
+            **extra,
             "format": FORMAT,
             "name": prior.name,
             "config": prior.config(),
