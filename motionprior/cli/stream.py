@@ -250,9 +250,11 @@ class LiveServer:
         idle_timeout: float = 10.0,
         report_s: float = 0.0,
         log=print,
+        view=None,
     ) -> LiveResult:
         """Solve frames until /motionprior/end, `max_frames`, or `idle_timeout` seconds
-        without a datagram (after the first). Returns the LiveResult."""
+        without a datagram (after the first). Returns the LiveResult. view: a
+        viz.rerun_view.LiveView each solved pose is logged to (after its pose is sent)."""
         res = LiveResult()
         last = None
         next_report = time.monotonic() + report_s if report_s else math.inf
@@ -280,6 +282,8 @@ class LiveServer:
                 dg = pose_bundle(k, sent, self.joints, f.local_rotations, f.root_position, sent)
                 self.out.sendto(dg, self.send)
             res.latency_s.append(time.monotonic() - sent)
+            if view is not None:
+                view.log(k, _joint_positions(self.stream.skeleton, f), pos)
             res.solve_s.append(f.latency_s)
             res.local.append(f.local_rotations)
             res.root.append(f.root_position)
@@ -293,6 +297,20 @@ class LiveServer:
                 )
                 next_report += report_s
         return res
+
+
+def _joint_positions(skeleton, frame) -> np.ndarray:
+    """(J, 3) world joint positions of a solved StreamFrame (for the live view)."""
+    import torch
+
+    from motionprior.ops.kinematics import ForwardKinematics
+
+    fk = ForwardKinematics(skeleton)
+    with torch.no_grad():
+        pos, _ = fk(
+            torch.as_tensor(frame.root_position)[None], torch.as_tensor(frame.local_rotations)[None]
+        )
+    return pos[0].numpy()
 
 
 def record_bvh(res: LiveResult, skeleton, fps: float, path: str | Path, name: str = "live"):
@@ -333,6 +351,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--idle-timeout", type=float, default=10.0, help="stop after idle seconds")
     ap.add_argument("--report", type=float, default=1.0, help="print figures every N seconds")
     ap.add_argument("--record", help="write the solved frames as BVH")
+    ap.add_argument(
+        "--rerun",
+        nargs="?",
+        const="",
+        metavar="FILE.rrd",
+        help="log each solved pose and its markers to rerun as it is solved: to FILE.rrd, or "
+        "without FILE to a viewer (rerun-sdk, the `view` extra)",
+    )
     from motionprior.cli.overrides import check_group, hydra_style
 
     flags = {f for a in ap._actions for f in a.option_strings}
@@ -367,7 +393,12 @@ def main(argv: list[str] | None = None) -> int:
         rec = Reconstructor(feat, prior, ms, skeleton, cfg)
         stream = StreamingReconstructor(rec, skeleton, args.max_iter)
         server = LiveServer(stream, listen, send, args.orientations)
-    except (ConfigError, ValueError, OSError) as e:
+        view = None
+        if args.rerun is not None:
+            from motionprior.viz.rerun_view import LiveView
+
+            view = LiveView(args.rerun, skeleton)
+    except (ConfigError, ValueError, OSError, ImportError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
     print(
@@ -377,12 +408,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     try:
         res = server.serve(
-            args.frames, args.idle_timeout, args.report, lambda s: print(s, flush=True)
+            args.frames, args.idle_timeout, args.report, lambda s: print(s, flush=True), view
         )
     except KeyboardInterrupt:
         res = None
     finally:
         server.close()
+        if view is not None:
+            view.close()
     if res is None or res.frames == 0:
         print("no frames received")
         return 0 if res is not None else 130

@@ -40,7 +40,15 @@ def build_parser() -> argparse.ArgumentParser:
         description="Animate motions (BVH / AMC) side by side or overlaid, as a GIF or MP4.",
     )
     p.add_argument("motions", nargs="+", metavar="MOTION", help="motion files (.bvh or .amc)")
-    p.add_argument("--out", required=True, help="output file: .gif, or .mp4 (imageio-ffmpeg)")
+    p.add_argument("--out", help="output file: .gif, or .mp4 (imageio-ffmpeg)")
+    p.add_argument(
+        "--rerun",
+        nargs="?",
+        const="",
+        metavar="FILE.rrd",
+        help="an interactive 3D view (rerun-sdk, the `view` extra) instead of --out: written to "
+        "FILE.rrd (open it with `rerun FILE.rrd`), or without FILE shown in a viewer",
+    )
     p.add_argument("--overlay", action="store_true", help="draw all motions in one panel")
     p.add_argument("--labels", help="comma-separated labels, one per motion")
     p.add_argument(
@@ -184,6 +192,11 @@ def _canonical(motion: Motion, path: str, asf: str | None) -> Motion:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.rerun is None and not args.out:
+        raise InputError("give --out FILE.gif|.mp4, or --rerun [FILE.rrd]")
+    if args.rerun is not None:  # the 3D view: per-joint error whenever there are two motions
+        args.out = args.out or "view.gif"  # (not written)
+        args.color_by_error = args.color_by_error or len(args.motions) == 2
     out = Path(args.out)
     if out.suffix.lower() not in (".gif", ".mp4"):
         raise InputError(f"--out must end in .gif or .mp4, got {out.name!r}")
@@ -249,6 +262,15 @@ def run(args: argparse.Namespace) -> int:
             f"{per_joint[worst]:.2f} cm"
         )
 
+    if args.rerun is not None:
+        from motionprior.viz.rerun_view import log_motions, open_stream
+
+        rec = open_stream(args.rerun)
+        log_motions(rec, motions, labels, errors, markers, args.error_max)
+        rec.flush()
+        print(f"wrote {args.rerun}" if args.rerun else "sent to the rerun viewer")
+        return 0
+
     from motionprior.viz.animate import render
 
     info = render(
@@ -281,7 +303,7 @@ def main(argv: list[str] | None = None) -> int:
         return run(args)
     except (InputError, MotionFormatError) as e:
         return _fail(e)
-    except (ValueError, KeyError, OSError, RuntimeError) as e:
+    except (ValueError, KeyError, OSError, RuntimeError, ImportError) as e:
         # bad-but-parsable input found deeper down (shapes, no shared joints, missing ffmpeg)
         return _fail(e.args[0] if isinstance(e, KeyError) and e.args else e)
 
