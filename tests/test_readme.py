@@ -26,6 +26,7 @@ SCRIPTS = {
     "motionprior-view": "motionprior.cli.view",
     "motionprior-plot-kd": "motionprior.cli.plot_kd",
     "motionprior-reconstruct": "motionprior.cli.reconstruct",
+    "motionprior-stream": "motionprior.cli.stream",
 }
 NOT_RUN = ("[network]", "[server]", "[long]")
 
@@ -75,6 +76,7 @@ def test_readme_parsing():
     cmds = [c for lang, body in blocks(text) if lang == "bash" for c in commands(body)]
     assert any(c.startswith("make table3") for c in cmds) and not runnable("make table3")
     assert any("replay_stream.py" in c for c in cmds)
+    assert len(text.splitlines()) <= 150  # a README for users; measurements live in docs/
     assert with_quick("motionprior-fit prior=fa  # a comment", {"motionprior-fit": "x=1"}) == (
         "motionprior-fit prior=fa x=1 # a comment"
     )
@@ -91,6 +93,7 @@ def test_readme_commands_run_in_order(tmp_path, data_dir):
         repo,
         ignore=shutil.ignore_patterns(".git", ".venv", "runs", "__pycache__", ".*_cache"),
     )
+    before = {p.relative_to(repo) for p in repo.rglob("*")}
     (tmp_path / "shared").mkdir()
     (tmp_path / "shared" / "data").symlink_to(data_dir)  # read in place, not copied
     bin_dir = tmp_path / "bin"
@@ -100,8 +103,10 @@ def test_readme_commands_run_in_order(tmp_path, data_dir):
         shim = bin_dir / name
         shim.write_text(f'#!/bin/sh\nexec "{sys.executable}" {args} "$@"\n')
         shim.chmod(shim.stat().st_mode | stat.S_IEXEC)
-    env = {k: v for k, v in os.environ.items() if k not in ("MOTIONPRIOR_DATA", "HYDRA_FULL_ERROR")}
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("MOTIONPRIOR_", "HYDRA_"))}
     env.update(PYTHONPATH=str(repo), PATH=f"{bin_dir}{os.pathsep}{env['PATH']}")
+    # the per-user folders (platformdirs) of this run alone; the data as the README exports it
+    env.update(XDG_DATA_HOME=str(tmp_path / "xdg"), MOTIONPRIOR_DATA=str(tmp_path / "shared/data"))
     env.setdefault("OMP_NUM_THREADS", "1")
 
     ran = []
@@ -121,9 +126,12 @@ def test_readme_commands_run_in_order(tmp_path, data_dir):
             )
             assert done.returncode == 0, f"{body}\n{done.stderr[-3000:]}"
             ran.append("python block")
-    # what the commands promise exists
-    assert (repo / "runs/priors/fa-walking-whole/prior.pt").is_file()
-    assert (repo / "runs/reconstruct/02_01/reconstruction.gif").is_file()
-    assert (repo / "take.csv").is_file() and (repo / "view.gif").is_file()
-    assert len(list((repo / "runs/single").glob("*/metrics.json"))) == 1
+    # what the commands promise exists, all of it under runs/ (git-ignored): running the
+    # README leaves no untracked file
+    assert (repo / "runs/fa-walking/prior.pt").is_file()
+    assert (repo / "runs/take/metrics.json").is_file() and (repo / "runs/take.rrd").is_file()
+    assert (repo / "runs/take_api.bvh").is_file() and (repo / "runs/quick/prior.pt").is_file()
+    after = {p.relative_to(repo) for p in repo.rglob("*")}
+    new = {p for p in after - before if p.parts[0] != "runs" and "__pycache__" not in p.parts}
+    assert not new, sorted(map(str, new))
     assert sum(c.startswith("motionprior-") for c in ran) >= 6 and "python block" in ran
