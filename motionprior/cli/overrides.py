@@ -108,7 +108,10 @@ def check_overrides(argv: list[str], config_name: str) -> None:
                         f"{key}={value}: no such {name} (choices: {', '.join(options)})"
                         + did_you_mean(value, options)
                     )
-            groups.append(text)
+            # a sweep's first value stands for all: its options' keys are what the check needs
+            groups.append(
+                f"{text.split('=', 1)[0]}={_values(o)[0]}" if o.is_sweep_override() else text
+            )
         elif not o.is_add() and not o.is_force_add() and o.package is None:
             keys.append((key, text))
     if not keys:

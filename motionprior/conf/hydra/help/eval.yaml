@@ -20,7 +20,8 @@ template: |
     eval.max_test_seconds=S  crop each held-out clip to S seconds
     eval.noise_cm, eval.dropout, eval.burst_frames   corrupt the markers
     eval.threads=N        torch threads (default: torch's)
-    data.root=DIR         data root holding catalog.csv (default $$MOTIONPRIOR_DATA or ../shared/data)
+    data.root=DIR         data root holding catalog.csv (default $$MOTIONPRIOR_DATA, else
+                          ~/.local/share/motionprior/data)
     hydra/launcher=joblib a sweep's jobs side by side (hydra.launcher.n_jobs=2 by default);
                           submitit_slurm: one Slurm job each (conf/hydra/launcher/)
 

@@ -16,10 +16,13 @@ template: |
     data.db=self|whole    self: that category's clips; whole: every clip of the catalog
     data.fps=F            rate the clips are resampled to (default 120)
     data.max_windows=N    at most N training windows (random subset; default 60000)
-    data.root=DIR         data root holding catalog.csv (default $$MOTIONPRIOR_DATA or ../shared/data)
-    out=DIR               where to write (default runs/priors/<prior>-<category>-<db>)
+    data.root=DIR         data root holding catalog.csv (default $$MOTIONPRIOR_DATA, else
+                          ~/.local/share/motionprior/data)
+    data.limit=N          only the first N clips of the selection (a quick try)
+    paths.runs=DIR        results (default $$MOTIONPRIOR_RUNS, else ~/.local/share/motionprior/runs)
+    out=DIR               where to write (default <paths.runs>/priors/<prior>-<category>-<db>)
 
-  Writes prior.pt, featurizer.json (the pose layout; keep it beside prior.pt) and TensorBoard
+  Writes prior.pt (self-describing: motionprior.Prior.load), featurizer.json and TensorBoard
   events (tb/) into out, and prints the path. Use the prior with
   `motionprior-reconstruct prior_file=<out>/prior.pt ...` or examples/replay_stream.py --prior.
 
