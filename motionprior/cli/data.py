@@ -60,6 +60,26 @@ def _calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _download(args: argparse.Namespace) -> int:
+    """Fetch, then add what is on disk to a catalog: the data root's when --out is inside it
+    (the commands see the trials at once), else one in --out."""
+    from pathlib import Path
+
+    from motionprior.data.catalog_add import add_cmu_trials
+
+    status = download.run(args)
+    if status != 0 or args.dry_run or not Path(args.out).is_dir():
+        return status
+    out, root = Path(args.out).resolve(), Path(args.root).expanduser().resolve()
+    csv_path = root / "catalog.csv" if out.is_relative_to(root) else out / "catalog.csv"
+    added = add_cmu_trials(csv_path, out)
+    print(
+        f"added {len(added)} trials to {csv_path}"
+        + ("" if csv_path.parent == root else f" (use data.root={csv_path.parent})")
+    )
+    return status
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="motionprior-data", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -80,7 +100,17 @@ def build_parser() -> argparse.ArgumentParser:
         "download", help=download.HELP, description=download.DESCRIPTION, epilog=download.EPILOG
     )
     download.add_arguments(p)
-    p.set_defaults(func=download.run)
+    for action in p._actions:  # --out defaults to the data root's cmu/ folder
+        if action.dest == "out":
+            action.required, action.default = False, str(default_data_root() / "cmu")
+            action.help = "destination: DIR/<subject>/ (default: DATA_ROOT/cmu)"
+    p.add_argument(
+        "--root",
+        default=str(default_data_root()),
+        help="data root whose catalog.csv gets the trials when --out is inside it (default "
+        "$MOTIONPRIOR_DATA, else ~/.local/share/motionprior/data); else DIR/catalog.csv",
+    )
+    p.set_defaults(func=_download)
 
     p = sub.add_parser("rest-pose", help="print a rig's rest_pose block taken from one frame")
     p.add_argument("file")
