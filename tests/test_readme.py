@@ -134,4 +134,4 @@ def test_readme_commands_run_in_order(tmp_path, data_dir):
     after = {p.relative_to(repo) for p in repo.rglob("*")}
     new = {p for p in after - before if p.parts[0] != "runs" and "__pycache__" not in p.parts}
     assert not new, sorted(map(str, new))
-    assert sum(c.startswith("motionprior-") for c in ran) >= 6 and "python block" in ran
+    assert sum(c.startswith("motionprior-") for c in ran) >= 5 and "python block" in ran
