@@ -13,6 +13,7 @@ install: $(VENV)/.installed
 $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -c constraints.txt setuptools  # tests/test_install.py builds the package with it
 	$(PY) -m pip install --quiet -c constraints.txt -e '.[dev,view]'
 	touch $@
 

@@ -91,3 +91,42 @@ def test_live_view_logs_each_pose(data_dir, tmp_path):
     assert {"/world/live/joints", "/world/live/bones", "/world/markers"} <= entities(
         tmp_path / "live.rrd"
     )
+
+
+def test_live_server_logs_each_solved_pose(walks, tmp_path):
+    """LiveServer.serve(view=...) (motionprior-stream --rerun): every solved frame's pose and
+    markers reach the .rrd, on the frame timeline."""
+    import socket
+    import threading
+
+    import yaml
+
+    from motionprior.cli.stream import LiveServer, end_message, frame_message
+    from motionprior.data.paths import config_dir
+    from motionprior.recon.markers import load_markerset, synthesize_markers
+    from motionprior.recon.reconstructor import ReconConfig, Reconstructor
+    from motionprior.recon.stream import StreamingReconstructor
+    from motionprior.viz.rerun_view import LiveView
+
+    feat, prior, test = walks
+    ms = load_markerset("sparse6")
+    pos, rot = synthesize_markers(test.slice(0, 8), ms)
+    gn = yaml.safe_load((config_dir() / "recon" / "gn.yaml").read_text())
+    rec = Reconstructor(feat, prior, ms, test.skeleton, ReconConfig(**{**gn, "window": 1}))
+    server = LiveServer(StreamingReconstructor(rec, test.skeleton), ("127.0.0.1", 0), None, True)
+    view = LiveView(tmp_path / "live.rrd", test.skeleton)
+    out = {}
+    thread = threading.Thread(target=lambda: out.setdefault("r", server.serve(5, 10, view=view)))
+    thread.start()
+    send = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for k in range(len(pos)):
+        send.sendto(frame_message(k, 0.0, pos[k], rot[k]), server.address)
+    send.sendto(end_message(), server.address)
+    thread.join(60)
+    server.close()
+    send.close()
+    view.close()
+    assert out["r"].frames == 5  # max_frames
+    assert {"/world/live/joints", "/world/live/bones", "/world/markers"} <= entities(
+        tmp_path / "live.rrd"
+    )

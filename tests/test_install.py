@@ -15,6 +15,7 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import pytest
@@ -32,6 +33,15 @@ SCRIPTS = [
     "motionprior-reconstruct",
     "motionprior-stream",
 ]
+
+
+def _setuptools_ok() -> bool:
+    """Whether the running environment has a setuptools that builds this pyproject (>= 77)."""
+    try:
+        major = int(version("setuptools").split(".")[0])
+    except PackageNotFoundError:
+        return False
+    return major >= 77
 
 
 def fresh_venv(tmp: Path) -> Path:
@@ -56,9 +66,12 @@ def fresh_venv(tmp: Path) -> Path:
     deps = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
     (Path(site) / "_motionprior_deps.pth").write_text("\n".join(sorted(deps)) + "\n")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    # the build backend from the running environment (`make install` puts setuptools there);
+    # else pip's isolated build fetches it
+    offline = ["--no-build-isolation", "--no-index"] if _setuptools_ok() else []
     subprocess.run(
         [sys.executable, "-m", "pip", "--python", str(py), "install", "--quiet", "--no-deps"]
-        + ["--no-build-isolation", "--no-index", str(src)],
+        + [*offline, str(src)],
         check=True,
         env=env,
     )
