@@ -1,8 +1,9 @@
 """`motionprior-fit prior=ppca data=walking`: fit a prior on a catalog selection and save it.
 
-Writes `prior.pt` (load with motionprior.priors.load_prior), `featurizer.json` (the pose
-layout the prior's windows use) and TensorBoard events with the log-likelihood per EM
-iteration, into `out` (default runs/priors/<prior>-<category>-<db>), and prints where.
+Writes `prior.pt` (self-describing: motionprior.Prior.load; the mixture alone with
+motionprior.priors.load_prior), `featurizer.json` (the same metadata, for older readers) and
+TensorBoard events with the log-likelihood per EM iteration, into `out` (default
+<paths.runs>/priors/<prior>-<category>-<db>), and prints where.
 The config is checked before any data is read (motionprior.config): a bad option ends in
 one line and a non-zero exit, and a failed fit leaves no directory behind. The work is
 motionprior.fit.fit(cfg).

@@ -2,8 +2,7 @@
 
     motionprior-reconstruct input=clip.bvh prior=fa data=walking
     motionprior-reconstruct input=clip.amc dropout=0.2 burst_frames=12 noise_cm=0.5 video=true
-    motionprior-reconstruct markers=take.csv prior_file=runs/priors/fa-walking-self/prior.pt \
-        skeleton=subject.bvh
+    motionprior-reconstruct markers=take.c3d prior_file=prior.pt skeleton=subject.bvh
     motionprior-reconstruct markers=take.npz reference=take.bvh markerset=full18
 
 Input: a motion file (`input=`: retargeted to the canonical body, its markers synthesised with
@@ -12,16 +11,18 @@ the markerset, optionally corrupted, and the result scored against it), or a mar
 when `reference=` gives the take as a motion file. The subject's bone lengths come from
 `skeleton=`, else the input's or reference's body, else a template body scaled to the markers.
 
-Prior: a saved one (`prior_file=`, with `featurizer.json` beside it, as motionprior-fit
-writes), or fitted on a catalog selection (`prior=... data=...`, `train.*`) and cached under
+Prior: a saved one (`prior_file=`: motionprior-fit's self-describing prior.pt), or fitted
+on a catalog selection (`prior=... data=...`, `train.*`) and cached under
 `paths.cache`. A catalog clip given as input or reference is held out of the training clips.
 
 Output, in `out`: `reconstruction.bvh` (canonical body), `reconstruction_native.bvh` (the input
 motion's own rig), `metrics.json` (with a reference) and `reconstruction.gif` (`video=true`).
 Bad inputs end with one line on stderr and a non-zero exit status, the options checked before
 anything is read (motionprior.cli.validate), and a failed run leaves no directory behind.
-`motionprior.reconstruct.reconstruct(cfg)` does the work without Hydra's entry point (for
-tests and notebooks); the input side is motionprior.inputs.
+`motionprior.reconstruct.reconstruct(cfg)` does the work (read_input, get_prior, solve,
+write_outputs); the one-call Python API `motionprior.reconstruct(markers, prior=...)` runs the
+same steps and returns the Motion. The overrides are checked first (motionprior.cli.overrides:
+an unknown option is one line with a did-you-mean, exit 2).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """`motionprior-stream`: live reconstruction of marker / tracker samples arriving over UDP.
 
-    motionprior-stream --prior runs/priors/fa-walking-self/prior.pt --markerset sparse6 \
-        --skeleton subject.bvh --listen 127.0.0.1:9000 --send 127.0.0.1:39539 --record live.bvh
+    motionprior-stream --prior prior.pt --markerset sparse6 --skeleton subject.bvh \
+        --listen 127.0.0.1:9000 --send 127.0.0.1:39539 --record live.bvh [--rerun [live.rrd]]
 
 Transport: OSC over UDP (`python-osc`). OSC rather than LSL: it is what the receiving end
 speaks -- the VMC protocol (VSeeFace, VirtualMotionCapture, Unity/Unreal VMC receivers, Blender
@@ -337,7 +337,11 @@ def _recon_config(name: str, window: int):
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    ap.add_argument("--prior", required=True, help="a saved prior.pt (featurizer.json beside it)")
+    ap.add_argument(
+        "--prior",
+        required=True,
+        help="a saved prior.pt (motionprior-fit's; prior_file= also works)",
+    )
     ap.add_argument("--markerset", default="sparse6", help="conf/markerset/<name> (virtual)")
     ap.add_argument("--skeleton", help="a motion file of the subject (default: template body)")
     ap.add_argument("--listen", default="127.0.0.1:9000", help="host:port to receive frames on")
