@@ -23,7 +23,7 @@ from motionprior.evaluation.prior_cache import clip_strides, training_windows, w
 from motionprior.evaluation.protocol import database_clips
 from motionprior.features import PoseFeaturizer
 from motionprior.inputs import held_out_keys
-from motionprior.priors import build_prior
+from motionprior.priors import build_prior, save_prior
 
 
 def fit(cfg: DictConfig) -> Path:
@@ -41,6 +41,8 @@ def fit(cfg: DictConfig) -> Path:
     clips = [c for c in clips if c.key not in excluded]
     if not clips:
         raise ConfigError(f"exclude: no training clips left ({len(excluded)} clips held out)")
+    if cfg.data.get("limit"):  # a quick try: the first clips of the selection, only those read
+        clips = clips[: int(cfg.data.limit)]
     out.mkdir(parents=True, exist_ok=True)
     motions = load_canonical(cat, clips, cfg.data.fps, Path(cfg.paths.cache) / "motions")
     feat = PoseFeaturizer.canonical()
@@ -74,8 +76,6 @@ def fit(cfg: DictConfig) -> Path:
     prior.fit(X, verbose=True, on_iteration=lambda it, v: writer.add_scalar(tag, v, it))
     writer.add_scalar("fit/train_loglik", float(prior.train_loglik_), len(prior.history))
     writer.close()
-    with atomic_path(out / "prior.pt") as tmp:
-        prior.save(tmp)
     meta = {
         "featurizer": feat.state_dict(),
         "prior": OmegaConf.to_container(cfg.prior, resolve=True),
@@ -87,7 +87,9 @@ def fit(cfg: DictConfig) -> Path:
         "history": [float(v) for v in prior.history],
         "train_loglik": float(prior.train_loglik_),
     }
-    atomic_write(out / "featurizer.json", json.dumps(meta, indent=1))
+    with atomic_path(out / "prior.pt") as tmp:  # self-describing: Prior.load(prior.pt)
+        save_prior(prior, tmp, meta)
+    atomic_write(out / "featurizer.json", json.dumps(meta, indent=1))  # for older readers
     stop = "converged" if prior.converged_ else "stopped at prior.max_iter"
     print(
         f"{prior.n_iter_} EM iterations ({stop}); training mean log-likelihood "
