@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 export MOTIONPRIOR_DATA ?= $(abspath ../shared/data)
 
-.PHONY: install test test-fast lint bench bench-gpu smoke table2 table3 table3-loo table3-source table3-template splits sweep-kd robustness clean
+.PHONY: install test test-fast lint bench bench-gpu smoke table2 table3 table3-loo table3-source table3-template table3-calibrated splits sweep-kd robustness clean
 
 install: $(VENV)/.installed
 
@@ -86,6 +86,14 @@ table3-template: install
 	@mkdir -p runs
 	$(PAPER) $(PAPER4) markerset=sparse6 eval.skeleton=template hydra.sweep.dir=runs/paper_template > runs/paper_template.log 2>&1
 	$(VENV)/bin/motionprior-tables runs/paper_template --table 3-only
+
+# No oracle skeleton, trackers strapped 4 cm / 20 deg off their joints (unknown to the solver),
+# 5 mm / 2 deg noise and 5% gaps in 10-frame bursts: body and mountings calibrated on each
+# clip's first 2 s and a T-pose frame (motionprior.evaluation.calibrated).
+table3-calibrated: install
+	@mkdir -p runs
+	$(PAPER) $(PAPER4) markerset=sparse6 eval.skeleton=calibrated eval.mount_cm=4 eval.mount_deg=20 eval.noise_cm=0.5 eval.noise_deg=2 eval.dropout=0.05 eval.burst_frames=10 hydra.sweep.dir=runs/paper_calibrated > runs/paper_calibrated.log 2>&1
+	$(VENV)/bin/motionprior-tables runs/paper_calibrated --table 3-only
 
 # Every job's splits.json for the paper grid, nothing loaded or fitted (seconds).
 splits: install

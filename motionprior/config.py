@@ -22,7 +22,7 @@ from motionprior.errors import ConfigError, existing_file
 
 SOLVERS = ("gn", "lm", "batched", "summed", "each")
 EVAL_GROUPS = ("take", "source")
-EVAL_SKELETONS = ("subject", "template")
+EVAL_SKELETONS = ("subject", "template", "calibrated")
 
 
 def matched_sigma(noise: float, floor: float, unit: str = "cm") -> float:

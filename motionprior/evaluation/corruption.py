@@ -55,3 +55,25 @@ def burst_mask(T: int, M: int, fraction: float, burst: int, rng: np.random.Gener
     for k in range(burst):  # widen each start into a burst (a loop over burst length only)
         mask[k:] |= starts[: T - k]
     return mask
+
+
+def random_mounts(
+    M: int, offset_cm: float, rotation_deg: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Trackers strapped off their joints: (M, 3) offsets of `offset_cm` in random directions
+    (metres, joint frames) and (M, 3, 3) rotations of `rotation_deg` about random axes."""
+    d = rng.normal(size=(M, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    axis = rng.normal(size=(M, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    rot = Rotation.from_rotvec(axis * np.deg2rad(rotation_deg)).as_matrix()
+    return d * offset_cm / 100.0, rot
+
+
+def strap_trackers(
+    positions: np.ndarray, rotations: np.ndarray, offsets: np.ndarray, mounts: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """What trackers strapped at (M, 3) offsets with (M, 3, 3) mounting rotations read, from
+    their joints' (T, M, 3) positions and (T, M, 3, 3) rotations: p_j + R_j o, R_j R_m."""
+    pos = positions + (rotations @ offsets[None, :, :, None])[..., 0]
+    return pos, rotations @ mounts[None]

@@ -9,7 +9,9 @@ of a sweep skips it. `eval.dry_run=true` writes `config.yaml` and `splits.json` 
 Protocol (stated oracles): folds hold out whole takes (or sources, `eval.group=source`); the
 pose layout is the canonical body's 21 joints, fitted on no data; the solver is given the test
 clip's own skeleton (`eval.skeleton=subject`, the paper's oracle) or a template body scaled to
-the clip's markers (`eval.skeleton=template`, what a user without the subject's bones gets).
+the clip's markers (`eval.skeleton=template`, what a user without the subject's bones gets),
+or the body and tracker mountings calibrated on the clip's first seconds
+(`eval.skeleton=calibrated`, trackers strapped off-joint: motionprior.evaluation.calibrated).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from motionprior.data.catalog import Catalog
 from motionprior.data.files import atomic_write
 from motionprior.data.io import save_bvh
 from motionprior.data.motion import Motion
+from motionprior.evaluation.calibrated import calibrated_item
 from motionprior.evaluation.corruption import corrupt_markers
 from motionprior.evaluation.lightning_module import (
     LengthBatches,
@@ -185,6 +188,8 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
             body = None
             if cfg.eval.skeleton == "template":
                 body, _ = template_skeleton(pos, markerset)
+            elif cfg.eval.skeleton == "calibrated":  # evaluation.calibrated: its own inputs
+                pos, rot, body = calibrated_item(cfg, ref, markerset, feat, prior, split, load, rng)
             items.append(TestItem(g, ref, pos, rot, body))
     reconstructor = Reconstructor(
         feat,
