@@ -14,11 +14,15 @@ calibrated body).
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import torch
 from omegaconf import OmegaConf
 from scipy.spatial.transform import Rotation
 
+from motionprior.data.files import atomic_write
 from motionprior.data.motion import Motion
 from motionprior.data.skeleton import Skeleton
 from motionprior.evaluation.corruption import corrupt_markers, random_mounts, strap_trackers
@@ -103,10 +107,12 @@ def calibrated_input(
     return cpos, crot, cal
 
 
-def calibrated_item(cfg, reference, markerset, featurizer, prior, split, load, rng):
+def calibrated_item(cfg, reference, markerset, featurizer, prior, split, load, rng, out=None):
     """`calibrated_input` for one held-out clip of a job (`cfg.eval.*`); the proportions prior
     is fitted on the fold's training clips' subjects (cached per fold). Returns positions,
-    rotations and the calibrated body."""
+    rotations and the calibrated body; with `out` (the run directory), the clip's calibration
+    (bone lengths, offsets, mountings, residuals, limb-bone errors) goes into
+    `out/calibration.json`, keyed by clip."""
     key = ("body_prior", split.fold)
     if key not in _FOLD_PRIORS:
         _FOLD_PRIORS.clear()
@@ -137,6 +143,14 @@ def calibrated_item(cfg, reference, markerset, featurizer, prior, split, load, r
         f"{100 * np.mean(limbs):.1f}% mean, {100 * np.max(limbs):.1f}% max",
         flush=True,
     )
+    if out is not None:
+        path = Path(out) / "calibration.json"
+        done = json.loads(path.read_text()) if path.exists() else {}
+        done[reference.name] = {
+            **cal.as_dict(),
+            "limb_bone_errors": {n: errs[n] for n in LIMB_BONES},
+        }
+        atomic_write(path, json.dumps(done, indent=1))
     return pos, rot, cal.skeleton
 
 

@@ -189,7 +189,8 @@ def run_job(cfg: DictConfig, out_dir: str | os.PathLike) -> dict:
             if cfg.eval.skeleton == "template":
                 body, _ = template_skeleton(pos, markerset)
             elif cfg.eval.skeleton == "calibrated":  # evaluation.calibrated: its own inputs
-                pos, rot, body = calibrated_item(cfg, ref, markerset, feat, prior, split, load, rng)
+                args = (cfg, ref, markerset, feat, prior, split, load, rng, out)
+                pos, rot, body = calibrated_item(*args)
             items.append(TestItem(g, ref, pos, rot, body))
     reconstructor = Reconstructor(
         feat,
