@@ -59,6 +59,7 @@ class Prepared:
     held_out: set[str] = field(default_factory=set)
     notes: list[str] = field(default_factory=list)
     body_given: bool = False  # the skeleton came from skeleton= (calibrate offsets only)
+    calibration: dict | None = None  # the subject calibration's summary (calibration.json)
 
 
 def read_catalog(cfg: DictConfig, required: bool) -> Catalog | None:
@@ -262,6 +263,10 @@ def prepare_input(
         rec = rec if in_world_frame(cfg.markers) else _rotate_up(rec, cfg.markers_up)
     else:
         rec, notes = read_markers(cfg.markers, markerset, cfg.markers_up, recording), []
+    rate = rec.fps
+    rec = rec.resample(prior_fps)  # the prior's window spans its own rate's frames
+    if rec.fps != rate:
+        notes.append(f"the recording at {rate:g} fps resampled to the prior's {prior_fps:g} fps")
     pos, rot = rec.positions, rec.rotations if cfg.orientations and physical is None else None
     if cfg.max_seconds:
         n = max(1, int(round(float(cfg.max_seconds) * rec.fps)))
@@ -279,11 +284,6 @@ def prepare_input(
     if not np.isfinite(pos).all(-1).any():
         raise InputError(f"{cfg.markers}: every marker sample is missing")
     prep = Prepared(Path(cfg.markers).stem, rec.fps, pos, rot, None, notes=list(notes))
-    if abs(rec.fps - prior_fps) > 1e-6 * prior_fps:
-        prep.notes.append(
-            f"the recording is at {rec.fps:g} fps but the prior models {prior_fps:g} fps motion "
-            "(its window spans a different time): resample the recording for best results"
-        )
     if cfg.reference:
         ref_file = load_motion_file(
             cfg.reference, "reference", rig=cfg.rig_label, catalog=catalog, fps=rec.fps

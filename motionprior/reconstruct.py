@@ -45,7 +45,7 @@ from motionprior.inputs import (
     read_catalog,
 )
 from motionprior.priors import MixturePrior, load_prior
-from motionprior.recon.calibration import calibrate
+from motionprior.recon.calibration import CONVERGED_MM, calibrate
 from motionprior.recon.markers import Markerset, load_markerset, markerset_from_dict
 from motionprior.recon.physical_markers import (
     PhysicalMarkerset,
@@ -171,7 +171,14 @@ def calibrate_physical(
             )
         except ValueError as e:
             raise InputError(f"calibration: {e}") from None
+        if not cal.converged:  # placements unlike the set's: say so, do not reconstruct
+            raise InputError(
+                f"calibration did not converge: marker residual {cal.rms_mm[0]:.1f} -> "
+                f"{cal.rms_mm[-1]:.1f} mm RMS (> {CONVERGED_MM:g} mm; the labels' attachments "
+                f"differ from markerset {physical.name}'s, or labels are swapped)"
+            )
         prep.skeleton, offsets = cal.skeleton, cal.offsets
+        prep.calibration = cal.as_dict(physical.labels)
         scales = ", ".join(f"{k} {v:.3f}" for k, v in cal.scales.items())
         print(
             f"calibrated on {cal.frames} frames: marker residual {cal.rms_mm[0]:.1f} -> "
@@ -308,6 +315,9 @@ def reconstruct(cfg: DictConfig) -> dict:
     result = Motion(prep.name, prep.fps, prep.skeleton, root, local)
     written = {"bvh": str(out / "reconstruction.bvh")}
     save_bvh(result, out / "reconstruction.bvh")
+    if prep.calibration is not None:
+        atomic_write(out / "calibration.json", json.dumps(prep.calibration, indent=1))
+        written["calibration"] = str(out / "calibration.json")
     if prep.source is not None:
         src = prep.source
         native = from_canonical(result, src.tpose, src.native.skeleton)

@@ -77,6 +77,11 @@ def test_c3d_take_with_calibration_and_no_skeleton(data_dir, take, tmp_path, cap
     # skin markers (41, positions) against a tiny prior: a sane reconstruction
     assert m["err_deg"] < 20 and m["root_cm"] < 10, m
     assert json.loads(Path(out["outputs"]["metrics"]).read_text())["err_deg"] == m["err_deg"]
+    # the calibration is in the run directory: bone lengths, each label's offset, residuals
+    cal = json.loads(Path(out["outputs"]["calibration"]).read_text())
+    assert cal["converged"] and cal["rms_mm"][-1] < cal["rms_mm"][0]
+    assert len(cal["offsets_m"]) == 41 and "WAND1" not in cal["offsets_m"]
+    assert 0.3 < cal["bone_lengths_m"]["l_knee"] < 0.6  # a thigh
     # the virtual sparse6 set from the clusters, same take
     out6 = run(
         cfg_for(

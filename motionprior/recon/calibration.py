@@ -102,6 +102,32 @@ class Calibration:
     frames: int
     poses: np.ndarray
 
+    @property
+    def converged(self) -> bool:
+        """Whether the final residual is within `CONVERGED_MM` (skin markers with mm noise
+        calibrate to a few mm; tens of mm means the placements did not match the set)."""
+        return self.rms_mm[-1] <= CONVERGED_MM
+
+    def as_dict(self, labels: list[str] | None = None) -> dict:
+        """JSON-ready summary: bone lengths (m), group scales, offsets (m), residuals (mm)."""
+        names = self.skeleton.joint_names
+        offsets = self.offsets.tolist()
+        return {
+            "kind": "skin markers",
+            "frames": self.frames,
+            "converged": self.converged,
+            "bone_lengths_m": {
+                n: float(np.linalg.norm(self.skeleton.offsets[j])) for j, n in enumerate(names) if j
+            },
+            "scales": self.scales,
+            "offsets_m": dict(zip(labels, offsets, strict=True)) if labels else offsets,
+            "rms_mm": self.rms_mm,
+        }
+
+
+#: a calibration whose final marker residual (RMS, mm) is above this did not converge
+CONVERGED_MM = 15.0
+
 
 def skeleton_with_bones(base: Skeleton, bones: np.ndarray) -> Skeleton:
     """`base` with bone offsets (J - 1, 3) (joints 1..J-1); end sites scaled with their bone."""

@@ -75,6 +75,32 @@ class Recording:
         rot = None if self.rotations is None else self.rotations[:, idx]
         return Recording(self.positions[:, idx], rot, list(names), self.fps)
 
+    def resample(self, fps: float) -> Recording:
+        """The recording at `fps` over the same time span: positions interpolated linearly and
+        orientations along the geodesic (slerp) between the two bracketing frames; a new frame
+        is missing where either bracketing sample is."""
+        fps = float(fps)
+        T = self.num_frames
+        if abs(fps - self.fps) <= 1e-9 * self.fps or T < 2:
+            return self
+        n = int(math.floor((T - 1) * fps / self.fps + 1e-9)) + 1
+        src = np.arange(n) * (self.fps / fps)  # new frames in old-frame units
+        i0 = np.minimum(np.floor(src + 1e-9).astype(int), T - 2)
+        a = (src - i0)[:, None, None]  # (n, 1, 1) in [0, 1]
+        p0, p1 = self.positions[i0], self.positions[i0 + 1]
+        pos = (1 - a) * p0 + a * p1
+        rot = None
+        if self.rotations is not None:
+            r0, r1 = self.rotations[i0], self.rotations[i0 + 1]
+            ok = np.isfinite(r0).all((-1, -2)) & np.isfinite(r1).all((-1, -2))
+            rot = np.full_like(r0, np.nan)
+            if ok.any():
+                g0, g1 = Rotation.from_matrix(r0[ok]), Rotation.from_matrix(r1[ok])
+                w = np.broadcast_to(a[..., 0], ok.shape)[ok]
+                step = Rotation.from_rotvec((g0.inv() * g1).as_rotvec() * w[:, None])
+                rot[ok] = (g0 * step).as_matrix()
+        return Recording(pos, rot, list(self.names), fps)
+
 
 # -- conversions ---------------------------------------------------------------------------
 
