@@ -121,9 +121,11 @@ def reconstruct_frames(
     positions: np.ndarray,
     rotations: np.ndarray | None,
     progress: bool = True,
+    stats: dict | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Stream (T, M, 3) positions [and (T, M, 3, 3) rotations] through the solver, frame by
-    frame: local rotations (T, J, 3, 3), root (T, 3), iterations (T,), latency (T,) seconds."""
+    frame: local rotations (T, J, 3, 3), root (T, 3), iterations (T,), latency (T,) seconds;
+    `stats` (a dict) gets the stream's summary (lost and recovered frames)."""
 
     stream = StreamingReconstructor(reconstructor, skeleton)
     T = positions.shape[0]
@@ -138,6 +140,8 @@ def reconstruct_frames(
             f.n_iter,
             f.latency_s,
         )
+    if stats is not None:
+        stats.update(stream.summary())
     return local, root, iters, latency
 
 
@@ -298,8 +302,9 @@ def reconstruct(cfg: DictConfig) -> dict:
         f"({'positions and orientations' if prep.rotations is not None else 'positions'}, "
         f"{100 * missing.mean():.1f}% missing), solver {rcfg.solver}"
     )
+    health: dict = {}
     local, root, iters, latency = reconstruct_frames(
-        reconstructor, prep.skeleton, prep.positions, prep.rotations, cfg.progress
+        reconstructor, prep.skeleton, prep.positions, prep.rotations, cfg.progress, health
     )
 
     # 4. outputs
@@ -319,6 +324,8 @@ def reconstruct(cfg: DictConfig) -> dict:
         "max_iterations": int(iters.max()),
         # latency of the warm frames: the first starts cold with its own budget
         **latency_summary(latency[1:] if T > 1 else latency, prep.fps),
+        "lost_frames": health["lost_frames"],
+        "recovered_frames": health["recovered_frames"],
     }
     summary: dict = {"outputs": written, "solver": solver_stats}
     if prep.reference is not None:
@@ -354,7 +361,8 @@ def reconstruct(cfg: DictConfig) -> dict:
     print(
         f"solver: {solver_stats['iterations_per_frame']:.1f} iterations/frame, latency median "
         f"{solver_stats['median_ms']:.1f} ms, p95 {solver_stats['p95_ms']:.1f} ms "
-        f"(frame interval {solver_stats['budget_ms']:.1f} ms)"
+        f"(frame interval {solver_stats['budget_ms']:.1f} ms); {health['lost_frames']} frames "
+        f"lost, {health['recovered_frames']} recovered"
     )
     for path in written.values():
         print(f"wrote {path}")

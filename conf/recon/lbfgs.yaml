@@ -16,5 +16,15 @@ tolerance_change: 1.0e-3
 extrapolate: true
 gradient: analytic     # closed-form gradient through FK (autograd: the reference)
 damping: 1.0e-3        # gn/lm only
+smooth_weight: 0.0      # w/2 |joint rotvecs - constant-velocity prediction|^2, 1/rad^2
+cold_headings: 8       # cold frames: every start also under this many root headings
+recover: true          # re-solve frames the health signal calls lost (motionprior/recon/recovery.py)
+recover_residual: 0.005  # lost: marker RMS over recover_factor x the running baseline + this (m)
+recover_factor: 3.0
+recover_jump_deg: 30.0 # lost: a joint turned more than this in one frame
+recover_starts: 16     # a recovery solves this many starts (a capped budget) ...
+recover_max_iter: 20   # ... with this many iterations each
+recover_gain: 1.0       # ... and kept only where its marker residual is under this x the lost one's
+recover_every: 10      # at most one recovery per this many frames per sequence
 dtype: float64
 device: cpu

@@ -24,5 +24,15 @@ class ReconConfig:
     extrapolate: bool = True  # warm start at q_{t-1} + (q_{t-1} - q_{t-2})
     gradient: str = "analytic"  # analytic (closed form through FK) | autograd (reference)
     damping: float = 1e-3  # gn/lm: initial Levenberg-Marquardt damping
+    smooth_weight: float = 0.0  # w / 2 |joint rotvecs - constant-velocity prediction|^2 (1/rad^2)
+    cold_headings: int = 8  # cold frames: every start also under this many root headings
+    recover: bool = True  # re-solve frames the health signal calls lost (recon.recovery)
+    recover_residual: float = 0.005  # lost: marker RMS over factor x baseline + this, metres
+    recover_factor: float = 3.0  # ... times the sequence's running healthy residual
+    recover_jump_deg: float = 30.0  # lost: a joint turned more than this in one frame
+    recover_starts: int = 16  # a recovery solves this many starts (a capped budget)
+    recover_max_iter: int = 20  # ... with this many iterations each
+    recover_gain: float = 1.0  # a recovery is kept only if its marker residual is under this x
+    recover_every: int = 10  # at most one recovery per this many frames per sequence
     dtype: str = "float64"
     device: str = "cpu"

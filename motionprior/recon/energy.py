@@ -85,9 +85,18 @@ class FrameEnergy(nn.Module):
         history: torch.Tensor,
         prior: nn.Module | None,
         rows: torch.Tensor | None = None,
+        target: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """(B, n_q) or, with `rows` (R,), the (R, n_q) unknowns of those sequences -> energies."""
+        """(B, n_q) or, with `rows` (R,), the (R, n_q) unknowns of those sequences -> energies.
+
+        target (B, n_q) or None: the predicted pose; with config.smooth_weight w > 0 the energy
+        has w / 2 |q_joints - target_joints|^2 (the joints' rotation vectors) added.
+        """
         cfg = self.r.config
+        smooth = 0.0
+        if target is not None and cfg.smooth_weight > 0:
+            tj = target[:, 6:] if rows is None else target[rows, 6:]
+            smooth = 0.5 * cfg.smooth_weight * (q[:, 6:] - tj).square().sum(1)
         offsets = self.offsets
         if rows is not None:
             c_pos, weight, history, offsets = (
@@ -112,7 +121,7 @@ class FrameEnergy(nn.Module):
             if prior is not None:
                 x = pose_vector(q, so3_exp(q[:, 3:6]))
                 e = e - cfg.prior_weight * _log_prob(prior, torch.cat([x, history], dim=1), rows)
-            return e
+            return e + smooth
         local = self.rotations(q)
         pos, rot = self.r.fk(q[:, :3], local, offsets)
         mp, mr = self.r.marker_layer(pos, rot)
@@ -123,7 +132,7 @@ class FrameEnergy(nn.Module):
         if prior is not None:
             window = torch.cat([self.pose(q, local), history], dim=1)
             e = e - cfg.prior_weight * _log_prob(prior, window, rows)
-        return e
+        return e + smooth
 
 
 class GroupedPrior(nn.Module):

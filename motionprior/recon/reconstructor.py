@@ -17,7 +17,6 @@ is plain IK.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -32,6 +31,8 @@ from motionprior.ops.so3 import so3_log
 from motionprior.recon.config import ReconConfig
 from motionprior.recon.energy import FrameEnergy, GroupedPrior
 from motionprior.recon.markers import Markerset
+from motionprior.recon.recovery import HealthMonitor, marker_rms, multi_start
+from motionprior.recon.rotations import extrapolate, wrap_rotvecs
 from motionprior.recon.solvers import lbfgs as optim
 from motionprior.recon.solvers import lbfgs_torch
 from motionprior.recon.solvers.gauss_newton import small_problem_threads, solve_frame
@@ -76,6 +77,8 @@ class Reconstruction:
     iterations: torch.Tensor  # (B, T) solver iterations per frame
     energy: torch.Tensor  # (B, T) final energy per frame
     frame_seconds: np.ndarray  # (T,) wall time of each frame's solve (all B sequences)
+    recovered: torch.Tensor | None = None  # (B, T) frames the recovery re-solved and changed
+    lost: torch.Tensor | None = None  # (B, T) frames the health signal called lost
 
 
 class Reconstructor:
@@ -177,6 +180,8 @@ class Reconstructor:
         pose_out = torch.zeros(B, T, self.featurizer.dim, dtype=self.dtype, device=self.device)
         iters = torch.zeros(B, T, dtype=torch.long)
         e_out = torch.zeros(B, T, dtype=self.dtype)
+        recovered = torch.zeros(B, T, dtype=torch.bool)
+        lost = torch.zeros(B, T, dtype=torch.bool)
         seconds = np.zeros(T)
         for t in range(T):
             t0 = time.perf_counter()
@@ -184,10 +189,13 @@ class Reconstructor:
             step = solver.step(seq.positions[:, t], rot)
             q_out[:, t], pose_out[:, t] = step.q, step.pose
             iters[:, t], e_out[:, t] = step.n_iter, step.energy
+            recovered[:, t], lost[:, t] = step.recovered, step.lost
             seconds[t] = time.perf_counter() - t0
         with torch.no_grad():
             local = solver.energy.rotations(q_out.reshape(B * T, -1)).reshape(B, T, -1, 3, 3)
-        return Reconstruction(local, q_out[..., :3], pose_out, seq.lengths, iters, e_out, seconds)
+        return Reconstruction(
+            local, q_out[..., :3], pose_out, seq.lengths, iters, e_out, seconds, recovered, lost
+        )
 
 
 @dataclass
@@ -199,6 +207,8 @@ class FrameResult:
     local_rotations: torch.Tensor  # (B, J, 3, 3)
     n_iter: torch.Tensor  # (B,)
     energy: torch.Tensor  # (B,)
+    recovered: torch.Tensor  # (B,) bool: re-solved by the recovery, which changed the pose
+    lost: torch.Tensor  # (B,) bool: the health signal said lost (before any recovery)
 
 
 class FrameSolver:
@@ -233,8 +243,11 @@ class FrameSolver:
         self.t = 0
         self.q_last: torch.Tensor | None = None
         self.q_before: torch.Tensor | None = None
+        self.q_healthy: torch.Tensor | None = None  # the last solution the health check passed
         self.poses: list[torch.Tensor] = []  # the last m poses, newest last
         self.max_iter_next = r.config.first_max_iter
+        self.health = HealthMonitor(r.config, self.B, r.device, r.dtype)
+        self.budget: int | None = None  # fixed iterations per frame, recovery included
 
     def step(self, positions: torch.Tensor, rotations: torch.Tensor | None = None) -> FrameResult:
         """Solve the next frame: positions (B, M, 3), rotations (B, M, 3, 3) or None."""
@@ -268,38 +281,114 @@ class FrameSolver:
         prior = None
         if r.by_history:
             prior = GroupedPrior([h[k] for h in r.by_history], self.groups)
+        frame = (c_pos, c_rot, weight)
+        no = torch.zeros(self.B, dtype=torch.bool)
+        lost, recovered = no, no
         if self.q_last is None:
             q = r.initial_q_from(c_pos, c_rot, missing, self.groups)
             if cfg.first_starts > 1 and r.by_history:
-                res = self._multi_start(q, c_pos, c_rot, weight, missing)
+                res = multi_start(self, q, frame, history, cfg.first_starts, self.max_iter_next)
             else:
                 res = self._solve(self.energy, q, c_pos, c_rot, weight, history, prior)
         else:
-            q = self.q_last.clone()
-            if cfg.extrapolate and self.q_before is not None:
-                q = q + (self.q_last - self.q_before)
-            res = self._solve(self.energy, q, c_pos, c_rot, weight, history, prior)
+            pred = self.q_last if self.q_before is None else extrapolate(self.q_last, self.q_before)
+            q = pred.clone() if cfg.extrapolate else self.q_last.clone()  # composed on SO(3)
+            target = pred if cfg.smooth_weight > 0 else None
+            res = self._solve(self.energy, q, c_pos, c_rot, weight, history, prior, target)
+            if cfg.recover and r.by_history:
+                res, lost, recovered = self._recover(res, frame, history, prior, missing)
         energy = self.energy
-        q_t = _wrap_rotvecs(res.x.detach())
+        q_t = wrap_rotvecs(res.x.detach())
         with torch.no_grad():
             local = energy.rotations(q_t)
             pose = energy.pose(q_t, local)
-        self.q_before, self.q_last = self.q_last, q_t
+        # no velocity is extrapolated across a recovery's jump
+        self.q_before = None if bool(recovered.any()) else self.q_last
+        self.q_last = q_t
+        healthy = (~lost | recovered).to(q_t.device)
+        self.q_healthy = torch.where(healthy[:, None], q_t, self.q_healthy if self.t else q_t)
         self.poses = (self.poses + [pose])[-cfg.window :] if cfg.window else []
         self.max_iter_next = cfg.max_iter
         self.t += 1
-        return FrameResult(q_t, pose, local, res.n_iter.cpu(), res.f.detach().cpu())
+        n_iter, f = res.n_iter.cpu(), res.f.detach().cpu()
+        return FrameResult(q_t, pose, local, n_iter, f, recovered.cpu(), lost.cpu())
 
-    def _solve(self, energy, q, c_pos, c_rot, weight, history, prior):
-        """One frame's B problems from q (B, n_q) with the configured solver."""
+    def _recover(self, res, frame, history, prior, missing):
+        """The health check of a solved warm frame and, where it says lost (and no recovery
+        ran in the last `recover_every` frames), a capped multi-start re-solve from the
+        markers, the last healthy pose, the previous pose and the solution (recon.recovery);
+        the lowest true energy is kept where it also explains the markers clearly better.
+        Returns (result, lost (B,), recovered (B,))."""
+        r, cfg = self.r, self.r.config
+        c_pos, c_rot, weight = frame
+        x = wrap_rotvecs(res.x.detach())
+        lost, resid, _ = self.health.check(x, self.q_last, self.energy, c_pos, weight)
+        # under a fixed per-frame budget (a stream's max_iter: self.budget) a recovery gets
+        # what the first solve left of it, capped by recover_max_iter, and a frame with none
+        # left tries again on the next one; offline, recover_max_iter
+        left = torch.full_like(res.n_iter, cfg.recover_max_iter).to(lost.device)
+        if self.budget is not None:
+            left = left.clamp_max(self.budget) - res.n_iter.to(lost.device)
+        todo = lost & (self.health.since >= cfg.recover_every) & (left >= 1)
+        recovered = torch.zeros_like(lost)
+        if bool(todo.any()):
+            rows = todo.nonzero()[:, 0]
+            sub = FrameSolver(
+                r, [self.energy_skeletons[i] for i in rows.tolist()], self.groups[rows].tolist()
+            )
+            c_rot_r = None if c_rot is None else c_rot[rows]
+            q0 = r.initial_q_from(c_pos[rows], c_rot_r, missing[rows], sub.groups)
+            alt = multi_start(
+                sub,
+                q0,
+                (c_pos[rows], c_rot_r, weight[rows]),
+                history[rows],
+                cfg.recover_starts,
+                min(cfg.recover_max_iter, int(left[rows].min())),
+                extra=[self.q_healthy[rows], self.q_last[rows], x[rows]],
+            )
+            # compared on the MAP energy itself (no smoothing term: its prediction comes from
+            # the frames that may have been lost); and kept only where it also explains the
+            # markers clearly better (recover_gain x the residual): a lower energy alone can
+            # be a prior's preference for another wrong pose (measured: golf swings)
+            with torch.no_grad():
+                f_now = self.energy(x, c_pos, c_rot, weight, history, prior)[rows]
+                alt_x = wrap_rotvecs(alt.x)
+                alt_res = marker_rms(sub.energy, alt_x, c_pos[rows], weight[rows])
+            better = (alt.f < f_now.to(alt.f)) & (alt_res < cfg.recover_gain * resid[rows])
+            take = rows[better]
+            if take.numel():
+                res = _Picked(res.x.detach().clone(), res.f.detach().clone(), res.n_iter.clone())
+                res.x[take] = alt.x[better].to(res.x)
+                res.f[take] = alt.f[better].to(res.f)
+                res.n_iter[take] += alt.n_iter[better].to(res.n_iter)
+                recovered[take] = True
+                resid = resid.clone()
+                resid[take] = alt_res[better].to(resid)
+            self.health.since[rows] = 0
+        self.health.update(resid, ~lost | recovered)
+        return res, lost, recovered
+
+    def _solve(self, energy, q, c_pos, c_rot, weight, history, prior, target=None):
+        """One frame's B problems from q (B, n_q) with the configured solver (target: the
+        smoothing term's prediction, or None)."""
         cfg = self.r.config
         if cfg.solver in ("gn", "lm"):
             return solve_frame(
-                energy, q, c_pos, c_rot, weight, history, prior, cfg, self.max_iter_next
+                energy,
+                q,
+                c_pos,
+                c_rot,
+                weight,
+                history,
+                prior,
+                cfg,
+                self.max_iter_next,
+                target=target,
             )
 
         def objective(x, rows=None):
-            return energy(x, c_pos, c_rot, weight, history, prior, rows)
+            return energy(x, c_pos, c_rot, weight, history, prior, rows, target)
 
         return _solve(
             cfg.solver,
@@ -310,50 +399,6 @@ class FrameSolver:
             tolerance_grad=cfg.tolerance_grad,
             tolerance_change=cfg.tolerance_change,
         )
-
-    def _multi_start(self, q0, c_pos, c_rot, weight, missing):
-        """A cold frame solved from several starts: q0 (initial_q_from's guess) and the root of
-        q0 with the joints at each component mean of the sequence's prior; q0 and the
-        `first_starts - 1` other starts of lowest energy are solved, the lowest solution kept.
-        A single start can settle in a basin far above the true pose (an arm twisted the other
-        way) and warm starts then keep it for the whole clip; the component means span the
-        poses the prior knows."""
-        del missing  # q0 has already placed the root from the markers that are present
-        r, cfg = self.r, self.r.config
-        B, D = q0.shape[0], r.featurizer.dim
-        means = [p.means[:, :D] for p in r.group_priors]  # (K_g, D) each
-        K = min(m.shape[0] for m in means)
-        cand = torch.stack([m[:K, 3:] for m in means]).to(q0)[self.groups]  # (B, K, D - 3)
-        starts = q0[:, None].repeat(1, K + 1, 1)
-        starts[:, 1:, 6:] = cand  # start 0: initial_q_from's own guess
-        n = min(cfg.first_starts, K + 1)
-
-        def expanded(c: int):
-            """The frame's problems with every sequence repeated c times (rows b*c .. b*c+c-1)."""
-
-            def each(x):
-                return None if x is None else x.repeat_interleave(c, dim=0)
-
-            skel = [s for s in self.energy_skeletons for _ in range(c)]
-            prior = GroupedPrior([h[0] for h in r.by_history], each(self.groups))
-            hist = torch.zeros(B * c, 0, dtype=r.dtype, device=r.device)
-            return FrameEnergy(r, skel), each(c_pos), each(c_rot), each(weight), hist, prior
-
-        energy, cp, cr, w, hist, prior = expanded(K + 1)
-        with torch.no_grad():
-            e0 = energy(starts.reshape(B * (K + 1), -1), cp, cr, w, hist, prior)
-        # start 0 always, so the result is never worse than the single start's
-        e0 = e0.view(B, K + 1).clone()
-        e0[:, 0] = -math.inf
-        best = e0.topk(n, dim=1, largest=False).indices  # (B, n)
-        rows = torch.arange(B, device=best.device)
-        q = starts[rows[:, None], best].reshape(B * n, -1)
-        energy, cp, cr, w, hist, prior = expanded(n)
-        res = self._solve(energy, q, cp, cr, w, hist, prior)
-        f = res.f.detach()
-        pick = f.view(B, n).argmin(1) + n * torch.arange(B, device=f.device)
-        n_iter = res.n_iter[pick.to(res.n_iter.device)]
-        return _Picked(res.x.detach()[pick.to(res.x.device)], f[pick], n_iter)
 
 
 @dataclass
@@ -383,15 +428,7 @@ def _solve(solver: str, objective, x0: torch.Tensor, **kw):
 
 def _wrap_rotvecs(q: torch.Tensor) -> torch.Tensor:
     """Keep each rotation vector of q within |theta| <= pi (same rotation, the prior's range)."""
-    B = q.shape[0]
-    rv = q[:, 3:].reshape(B, -1, 3)
-    angle = rv.norm(dim=-1, keepdim=True)
-    over = angle > math.pi
-    if over.any():
-        wrapped = rv * (1 - 2 * math.pi / angle.clamp_min(1e-12))
-        rv = torch.where(over, wrapped, rv)
-        q = torch.cat([q[:, :3], rv.reshape(B, -1)], dim=1)
-    return q
+    return wrap_rotvecs(q)
 
 
 def sequences_from_markers(

@@ -36,6 +36,8 @@ class StreamFrame:
     n_iter:          solver iterations this frame used.
     energy:          the frame's final energy (E_lik + E_prior).
     frame:           index of the frame since the last reset (0 = cold start).
+    recovered, lost: the recovery re-solved this frame (and its result was kept); the health
+                   signal (recon.recovery) said lost before any recovery.
     """
 
     local_rotations: np.ndarray
@@ -44,6 +46,8 @@ class StreamFrame:
     n_iter: int
     energy: float
     frame: int
+    recovered: bool = False  # the health signal said lost and a recovery re-solve won
+    lost: bool = False  # the health signal said lost (recon.recovery)
 
 
 class StreamingReconstructor:
@@ -82,6 +86,11 @@ class StreamingReconstructor:
             self.first_max_iter = int(max_iter) if max_iter is not None else cfg.first_max_iter
         self.num_markers = len(reconstructor.markerset)
         self._solver: FrameSolver = reconstructor.start([skeleton])
+        # a given max_iter bounds every frame, a recovery's iterations included
+        self._budget = int(max_iter) if max_iter is not None else None
+        self.recovered_frames: list[int] = []  # frames (since construction) a recovery re-solved
+        self.lost_frames = 0
+        self._seen = 0
         self.reset()
 
     @property
@@ -114,10 +123,16 @@ class StreamingReconstructor:
         solver = self._solver
         # the budget of this frame: FrameSolver picks first_max_iter after a reset, max_iter after
         solver.max_iter_next = self.first_max_iter if solver.t == 0 else self.max_iter
+        solver.budget = self._budget
         with torch.enable_grad():  # L-BFGS needs gradients even if the caller is in no_grad
             res = solver.step(pos[None], rot)
         local = res.local_rotations[0].detach().cpu().numpy()
         root = res.q[0, :3].detach().cpu().numpy()
+        recovered, lost = bool(res.recovered[0]), bool(res.lost[0])
+        if recovered:
+            self.recovered_frames.append(self._seen)
+        self.lost_frames += lost
+        self._seen += 1
         return StreamFrame(
             local,
             root,
@@ -125,7 +140,20 @@ class StreamingReconstructor:
             int(res.n_iter[0]),
             float(res.energy[0]),
             solver.t - 1,
+            recovered,
+            lost,
         )
+
+    def summary(self) -> dict:
+        """What the health signal saw over the frames streamed so far: frames, lost_frames
+        (said lost), recovered_frames (re-solved, with the recovery's result kept) and their
+        indices."""
+        return {
+            "frames": self._seen,
+            "lost_frames": self.lost_frames,
+            "recovered_frames": len(self.recovered_frames),
+            "recovered_at": list(self.recovered_frames),
+        }
 
     def __repr__(self) -> str:
         cfg = self.reconstructor.config

@@ -15,12 +15,17 @@ Each iteration solves (H + lambda diag H_GN) delta = -g, H = J^T J + H_pos + lam
 and g = J^T rho + lambda_p S^T grad_x (S = dx/dq), for every problem with one batched Cholesky
 (Newton's matrix where it is positive definite once damped, else the GN matrix; without a prior
 H_pos is not used, since unobserved directions would then drift), and accepts the step only
-where the true energy E decreases (FrameEnergy's value to round-off; tested). Each problem has
+where the true energy E decreases (FrameEnergy's value to round-off; tested). The trial point
+is `recon.rotations.retract(q, delta)`: positions add, a rotation block moves multiplicatively
+(R <- Exp(v) Exp(J_r(v) d), the same move to first order) where its step is large or would
+cross the rotation-vector wrap, and every rotation vector is re-expressed within |v| <= pi, so
+the prior always sees the canonical vector of the rotation. Each problem has
 its own damping (Nielsen's gain-ratio rule) and stops on its own: when an accepted step gained
 less than tolerance_change nats, or (mildly damped) its gain matched the model's prediction to
 within tolerance_change (it reached the model's minimum, so what is left is of the order of the
 mismatch, and no new linearisation is needed), or the model predicts less than
-tolerance_change, or max |dE/dq| falls under tolerance_grad, or the budget `max_iter` is spent.
+tolerance_change (that step still evaluated on E and kept only if E fell), or max |dE/dq|
+falls under tolerance_grad, or the budget `max_iter` is spent.
 Only the problems still running are evaluated (and linearised). The returned energy is never
 above the starting one.
 
@@ -44,6 +49,7 @@ from motionprior.priors.conditionals import FramePrior, frame_prior, prior_curva
 from motionprior.recon.config import ReconConfig
 from motionprior.recon.energy import FrameEnergy
 from motionprior.recon.marker_terms import MarkerModel, MarkerResiduals
+from motionprior.recon.rotations import retract
 
 __all__ = ["GNResult", "residual_energy", "small_problem_threads", "solve_frame"]
 
@@ -90,6 +96,7 @@ class _Problems:
     weight: Tensor
     offsets: Tensor
     prior: FramePrior | None
+    target: Tensor | None = None  # (B, n_q - 6) joint rotation vectors the smoothing pulls to
 
     def select(self, rows: Tensor) -> _Problems:
         return _Problems(
@@ -98,6 +105,7 @@ class _Problems:
             self.weight[rows],
             self.offsets[rows],
             None if self.prior is None else self.prior.select(rows),
+            None if self.target is None else self.target[rows],
         )
 
 
@@ -143,6 +151,8 @@ def _evaluate(model: MarkerModel, p: _Problems, q: Tensor, cfg: ReconConfig) -> 
         x = torch.cat([pt.tilt[0], q[:, 6:]], dim=1)
         pt.prior = prior_energy(p.prior, x)
         pt.e = pt.e + cfg.prior_weight * pt.prior[0]
+    if p.target is not None:
+        pt.e = pt.e + 0.5 * cfg.smooth_weight * (q[:, 6:] - p.target).square().sum(1)
     return pt
 
 
@@ -178,6 +188,9 @@ def _curvature(
         h[:, 3:6, 3:] += lam * (rows - hx[:, :3])
         h[:, 6:, 3:6] += lam * (hx[:, 3:, :3] @ a - hx[:, 3:, :3])
         h[:, 3:6, 3:6] += lam * (rows[:, :, :3] @ a - rows[:, :, :3])
+    if p.target is not None:  # the smoothing term: w/2 |q_joints - target|^2
+        g[:, 6:] += cfg.smooth_weight * (pt.q[:, 6:] - p.target)
+        h[:, 6:, 6:].diagonal(dim1=1, dim2=2).add_(cfg.smooth_weight)
     return g, h, h2
 
 
@@ -192,6 +205,7 @@ def solve_frame(
     cfg: ReconConfig,
     max_iter: int,
     mode: str = "mixture",
+    target: Tensor | None = None,
 ) -> GNResult:
     """Minimise the FrameEnergy of B problems from q (B, n_q) by damped Gauss-Newton.
 
@@ -204,10 +218,12 @@ def solve_frame(
     lambda; tolerance_change, the energy change, model mismatch and step size under which a
     problem stops; tolerance_grad, the max |dE/dq| under which it stops. max_iter: trial steps
     per problem. mode: the prior's GN model ("mixture" or "dominant", see prior_curvature).
+    target: (B, n_q) or None, the predicted pose the smoothing term smooth_weight / 2 |q_j -
+    target_j|^2 over the joints' rotation vectors pulls towards (FrameEnergy's `target`).
     Returns a GNResult: x (B, n_q), f (B,) = E(x) <= E(q), n_iter (B,), converged (B,).
     """
     with small_problem_threads(q.numel()), torch.inference_mode():
-        res = _solve(energy, q, c_pos, c_rot, weight, history, prior, cfg, max_iter, mode)
+        res = _solve(energy, q, c_pos, c_rot, weight, history, prior, cfg, max_iter, mode, target)
     # (normal tensors again, which autograd code downstream may use)
     return GNResult(*(t.clone() for t in (res.x, res.f, res.n_iter, res.converged)))
 
@@ -223,6 +239,7 @@ def _solve(
     cfg: ReconConfig,
     max_iter: int,
     mode: str,
+    target: Tensor | None = None,
 ) -> GNResult:
     """solve_frame's loop (in inference mode, on the threads it chose)."""
     model: MarkerModel = energy.model
@@ -235,7 +252,8 @@ def _solve(
     fp = None
     if prior is not None:
         fp = frame_prior(prior, history.to(q.dtype), n - 3)
-    full = _Problems(c_pos, c_rot, weight, energy.offsets, fp)
+    smooth = target is not None and cfg.smooth_weight > 0
+    full = _Problems(c_pos, c_rot, weight, energy.offsets, fp, target[:, 6:] if smooth else None)
     x_out = q.detach().clone()
     it_out = torch.zeros(B, dtype=torch.long, device=q.device)
     conv_out = torch.zeros(B, dtype=torch.bool, device=q.device)
@@ -287,13 +305,12 @@ def _solve(
         # decrease the damped quadratic model predicts: -g.s - s.A.s / 2 = (lam s.D.s - g.s) / 2
         pred = 0.5 * (lam * (d * step.square()).sum(1) - (g * step).sum(1))
         # nothing left to gain (and the damping is mild, so the model is near the plain GN one)
+        # (it still stops on the true energy: the step is evaluated and kept only if E fell)
         stall = ok & (pred < ftol) & (lam < 1.0)
-        if bool(stall.all()):
-            conv = done = stall
-            continue
-        pt = _evaluate(model, p, x + step, cfg)
+        # rotations move on SO(3): large steps multiplicatively, re-expressed within |v| <= pi
+        pt = _evaluate(model, p, retract(x, step), cfg)
         n_it += 1
-        better = ok & ~stall & torch.isfinite(pt.e) & (pt.e < e)
+        better = ok & torch.isfinite(pt.e) & (pt.e < e)
         gain = (e - pt.e) / pred.clamp_min(1e-300)
         lam_used = lam
         # Nielsen's rule: shrink lam by up to 3x where the model predicted well, else grow it
@@ -333,6 +350,7 @@ def residual_energy(
     weight: Tensor,
     history: Tensor,
     prior: nn.Module | None,
+    target: Tensor | None = None,
 ) -> Tensor:
     """(B,) E(q) from the structured pieces (what the solver accepts steps on); equal to the
     FrameEnergy's value to round-off."""
@@ -341,5 +359,6 @@ def residual_energy(
         fp = None
         if prior is not None:
             fp = frame_prior(prior, history.to(q.dtype), q.shape[1] - 3)
-        p = _Problems(c_pos, c_rot, weight, energy.offsets, fp)
+        smooth = target is not None and cfg.smooth_weight > 0
+        p = _Problems(c_pos, c_rot, weight, energy.offsets, fp, target[:, 6:] if smooth else None)
         return _evaluate(energy.model, p, q, cfg).e
