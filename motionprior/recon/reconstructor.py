@@ -247,7 +247,6 @@ class FrameSolver:
         self.poses: list[torch.Tensor] = []  # the last m poses, newest last
         self.max_iter_next = r.config.first_max_iter
         self.health = HealthMonitor(r.config, self.B, r.device, r.dtype)
-        self.budget: int | None = None  # fixed iterations per frame, recovery included
 
     def step(self, positions: torch.Tensor, rotations: torch.Tensor | None = None) -> FrameResult:
         """Solve the next frame: positions (B, M, 3), rotations (B, M, 3, 3) or None."""
@@ -323,12 +322,10 @@ class FrameSolver:
         c_pos, c_rot, weight = frame
         x = wrap_rotvecs(res.x.detach())
         lost, resid, _ = self.health.check(x, self.q_last, self.energy, c_pos, weight)
-        # under a fixed per-frame budget (a stream's max_iter: self.budget) a recovery gets
-        # what the first solve left of it, capped by recover_max_iter, and a frame with none
-        # left tries again on the next one; offline, recover_max_iter
-        left = torch.full_like(res.n_iter, cfg.recover_max_iter).to(lost.device)
-        if self.budget is not None:
-            left = left.clamp_max(self.budget) - res.n_iter.to(lost.device)
+        # the frame's budget holds, recovery included: a recovery gets what the first solve
+        # left of max_iter_next (capped by recover_max_iter); a frame with none left tries
+        # again on the next one
+        left = (self.max_iter_next - res.n_iter.to(lost.device)).clamp_max(cfg.recover_max_iter)
         todo = lost & (self.health.since >= cfg.recover_every) & (left >= 1)
         recovered = torch.zeros_like(lost)
         if bool(todo.any()):
@@ -349,13 +346,16 @@ class FrameSolver:
             )
             # compared on the MAP energy itself (no smoothing term: its prediction comes from
             # the frames that may have been lost); and kept only where it also explains the
-            # markers clearly better (recover_gain x the residual): a lower energy alone can
-            # be a prior's preference for another wrong pose (measured: golf swings)
+            # markers better (recover_gain x the residual) or well enough to pass the health
+            # check: a lower energy alone can be a prior's preference for another wrong pose
             with torch.no_grad():
                 f_now = self.energy(x, c_pos, c_rot, weight, history, prior)[rows]
                 alt_x = wrap_rotvecs(alt.x)
                 alt_res = marker_rms(sub.energy, alt_x, c_pos[rows], weight[rows])
-            better = (alt.f < f_now.to(alt.f)) & (alt_res < cfg.recover_gain * resid[rows])
+            fits = (alt_res < cfg.recover_gain * resid[rows]) | ~self.health.residual_lost(
+                alt_res, rows
+            )
+            better = (alt.f < f_now.to(alt.f)) & fits
             take = rows[better]
             if take.numel():
                 res = _Picked(res.x.detach().clone(), res.f.detach().clone(), res.n_iter.clone())

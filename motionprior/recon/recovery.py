@@ -158,6 +158,11 @@ class HealthMonitor:
             lost |= jump > math.radians(cfg.recover_jump_deg)
         return lost, res, jump
 
+    def residual_lost(self, residual: Tensor, rows: Tensor) -> Tensor:
+        """(R,) whether residuals (R,) of sequences `rows` (R,) fail the residual test."""
+        base = torch.nan_to_num(self.baseline[rows], nan=0.0)
+        return residual > self.cfg.recover_factor * base + self.cfg.recover_residual
+
     def update(self, residual: Tensor, healthy: Tensor) -> None:
         first = torch.isnan(self.baseline)
         ema = torch.where(first, residual, 0.9 * self.baseline + 0.1 * residual)

@@ -86,8 +86,6 @@ class StreamingReconstructor:
             self.first_max_iter = int(max_iter) if max_iter is not None else cfg.first_max_iter
         self.num_markers = len(reconstructor.markerset)
         self._solver: FrameSolver = reconstructor.start([skeleton])
-        # a given max_iter bounds every frame, a recovery's iterations included
-        self._budget = int(max_iter) if max_iter is not None else None
         self.recovered_frames: list[int] = []  # frames (since construction) a recovery re-solved
         self.lost_frames = 0
         self._seen = 0
@@ -123,7 +121,6 @@ class StreamingReconstructor:
         solver = self._solver
         # the budget of this frame: FrameSolver picks first_max_iter after a reset, max_iter after
         solver.max_iter_next = self.first_max_iter if solver.t == 0 else self.max_iter
-        solver.budget = self._budget
         with torch.enable_grad():  # L-BFGS needs gradients even if the caller is in no_grad
             res = solver.step(pos[None], rot)
         local = res.local_rotations[0].detach().cpu().numpy()
