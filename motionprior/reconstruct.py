@@ -128,9 +128,11 @@ def reconstruct_frames(
     positions: np.ndarray,
     rotations: np.ndarray | None,
     progress: bool = True,
+    stats: dict | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Stream (T, M, 3) positions [and (T, M, 3, 3) rotations] through the solver, frame by
-    frame: local rotations (T, J, 3, 3), root (T, 3), iterations (T,), latency (T,) seconds."""
+    frame: local rotations (T, J, 3, 3), root (T, 3), iterations (T,), latency (T,) seconds;
+    `stats` (a dict) gets the stream's summary (lost and recovered frames)."""
 
     stream = StreamingReconstructor(reconstructor, skeleton)
     T = positions.shape[0]
@@ -145,6 +147,8 @@ def reconstruct_frames(
             f.n_iter,
             f.latency_s,
         )
+    if stats is not None:
+        stats.update(stream.summary())
     return local, root, iters, latency
 
 
@@ -219,6 +223,7 @@ class Solved:
     iters: np.ndarray
     latency: np.ndarray
     missing: np.ndarray
+    health: dict  # the stream's summary: lost_frames, recovered_frames
 
 
 def reconstruct(cfg: DictConfig) -> dict:
@@ -366,11 +371,12 @@ def solve(
         f"({'positions and orientations' if prep.rotations is not None else 'positions'}, "
         f"{100 * missing.mean():.1f}% missing), solver {rcfg.solver}"
     )
+    health: dict = {}
     local, root, iters, latency = reconstruct_frames(
-        reconstructor, prep.skeleton, prep.positions, prep.rotations, cfg.progress
+        reconstructor, prep.skeleton, prep.positions, prep.rotations, cfg.progress, health
     )
     motion = Motion(prep.name, prep.fps, prep.skeleton, root, local)
-    return Solved(motion, markerset, rcfg.solver, iters, latency, missing)
+    return Solved(motion, markerset, rcfg.solver, iters, latency, missing, health)
 
 
 def solver_summary(solved: Solved) -> dict:
@@ -381,6 +387,8 @@ def solver_summary(solved: Solved) -> dict:
         "iterations_per_frame": float(solved.iters.mean()),
         "max_iterations": int(solved.iters.max()),
         **latency_summary(lat[1:] if T > 1 else lat, solved.motion.fps),
+        "lost_frames": solved.health["lost_frames"],
+        "recovered_frames": solved.health["recovered_frames"],
     }
 
 
@@ -446,7 +454,8 @@ def write_outputs(
     print(
         f"solver: {solver_stats['iterations_per_frame']:.1f} iterations/frame, latency median "
         f"{solver_stats['median_ms']:.1f} ms, p95 {solver_stats['p95_ms']:.1f} ms "
-        f"(frame interval {solver_stats['budget_ms']:.1f} ms)"
+        f"(frame interval {solver_stats['budget_ms']:.1f} ms); "
+        f"{solver_stats['lost_frames']} frames lost, {solver_stats['recovered_frames']} recovered"
     )
     for path in written.values():
         print(f"wrote {path}")
