@@ -23,8 +23,8 @@ from motionprior.data.io.marker_files import read_marker_file
 from motionprior.data.io.recording import Recording
 from motionprior.data.motion import Motion
 from motionprior.data.paths import config_dir
-from motionprior.data.retarget import TPose, build_tpose, to_canonical
-from motionprior.data.rigs import detect_rig, load_rig
+from motionprior.data.retarget import TPose, build_tpose, rig_for, to_canonical
+from motionprior.data.rigs import load_rig
 from motionprior.data.skeleton import Skeleton
 from motionprior.errors import InputError, existing_file
 from motionprior.evaluation.corruption import corrupt_markers
@@ -111,7 +111,7 @@ def load_motion_file(
         elif clip is not None:
             the_rig = load_rig(clip.skeleton)
         else:
-            the_rig = detect_rig(load_motion(path, asf=asf).skeleton)
+            the_rig = rig_for(load_motion(path, asf=asf))
         units = "auto" if the_rig.units in ("asf", "auto") else the_rig.units
         native = load_motion(path, asf=asf, units=units)
         if has_tpose_first_frame(native):  # a calibration pose glued on, as the catalog drops
@@ -119,7 +119,7 @@ def load_motion_file(
         if fps is not None:
             native = native.resample(fps)
         native.name = clip.key if clip is not None else path.stem
-        tpose = build_tpose(the_rig, native.skeleton)
+        tpose = build_tpose(the_rig, native)
         canonical = to_canonical(native, tpose=tpose)
     except MotionFormatError as e:
         raise InputError(str(e)) from None

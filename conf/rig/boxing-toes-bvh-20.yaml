@@ -2,7 +2,6 @@
 name: boxing-toes-bvh-20
 units: cm
 up: y
-rest: bind
 detect: [Hips, Ab, Chest, LeftCollar, LeftToes]
 joints:
   pelvis: Hips
@@ -27,12 +26,9 @@ joints:
   r_shoulder: RightShoulder
   r_elbow: RightElbow
   r_wrist: RightWrist
-ends:
+ends:                   # as the automatic map finds them (motionprior-data rig FILE)
   head: Head:end
   l_wrist: LeftWrist:end
   r_wrist: RightWrist:end
   l_toe: LeftToes:end
   r_toe: RightToes:end
-# limb twist so elbows flex about -/+Y and knees about +X (from the data:
-#   motionprior-data calibrate-rig boxing-toes-bvh-20)
-twist: {l_shoulder: 22.3, r_shoulder: -24.87, l_hip: 3.55, r_hip: -9.39}

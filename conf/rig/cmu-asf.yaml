@@ -2,7 +2,6 @@
 name: cmu-asf
 units: asf            # the ASF's own `length` unit (CMU: 1/0.45 inch)
 up: y
-rest: bind
 detect: [root, lhipjoint, lfemur, ltibia, lowerback, thorax, lclavicle, lhumerus]
 joints:
   pelvis: root
@@ -27,12 +26,9 @@ joints:
   r_shoulder: rhumerus
   r_elbow: rradius
   r_wrist: rwrist
-ends:
+ends:                   # as the automatic map finds them (motionprior-data rig FILE)
   head: head:end
-  l_wrist: lfingers:end
   r_wrist: rfingers:end
+  l_wrist: lfingers:end
   l_toe: ltoes:end
   r_toe: rtoes:end
-# limb twist so elbows flex about -/+Y and knees about +X (from the data:
-#   motionprior-data calibrate-rig cmu-asf,cmu-bvh-31,cmu-bvh-31-2008,cmu-bvh-31-max)
-twist: {l_shoulder: 29.32, r_shoulder: -29.41, l_hip: 0.05, r_hip: -0.08}

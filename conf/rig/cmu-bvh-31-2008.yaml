@@ -2,7 +2,6 @@
 name: cmu-bvh-31-2008
 units: cmu            # 1 unit = 1/0.45 inch
 up: y
-rest: bind            # the bind pose (all rotations zero) is CMU's T-pose
 detect: [Hips, LHipJoint, LeftUpLeg, LowerBack, Spine1, LFingers]
 joints:
   pelvis: Hips
@@ -27,12 +26,9 @@ joints:
   r_shoulder: RightArm
   r_elbow: RightForeArm
   r_wrist: RightHand
-ends:
+ends:                   # as the automatic map finds them (motionprior-data rig FILE)
   head: Head:end
   l_wrist: LFingers:end
   r_wrist: RFingers:end
   l_toe: LeftToeBase:end
   r_toe: RightToeBase:end
-# limb twist so elbows flex about -/+Y and knees about +X (from the data:
-#   motionprior-data calibrate-rig cmu-asf,cmu-bvh-31,cmu-bvh-31-2008,cmu-bvh-31-max)
-twist: {l_shoulder: 29.32, r_shoulder: -29.41, l_hip: 0.05, r_hip: -0.08}

@@ -1,8 +1,7 @@
-# CMU 31-joint BVH, cgspeed 3ds Max-friendly naming; its bind pose has the arms down.
+# CMU 31-joint BVH, cgspeed 3ds Max-friendly naming (its bind pose has the arms down: not used).
 name: cmu-bvh-31-max
 units: cmu
 up: y
-rest: bind            # arms are swung up to the T-pose by rest-pose normalisation
 detect: [Hips, LHipJoint, LeftHip, lowerback, Chest2, lowerneck, LeftCollar]
 joints:
   pelvis: Hips
@@ -27,12 +26,9 @@ joints:
   r_shoulder: RightShoulder
   r_elbow: RightElbow
   r_wrist: RightWrist
-ends:
+ends:                   # as the automatic map finds them (motionprior-data rig FILE)
   head: Head:end
-  l_wrist: LFingers:end
   r_wrist: RFingers:end
+  l_wrist: LFingers:end
   l_toe: LeftToe:end
   r_toe: RightToe:end
-# limb twist so elbows flex about -/+Y and knees about +X (from the data:
-#   motionprior-data calibrate-rig cmu-asf,cmu-bvh-31,cmu-bvh-31-2008,cmu-bvh-31-max)
-twist: {l_shoulder: 29.32, r_shoulder: -29.41, l_hip: 0.05, r_hip: -0.08}

@@ -2,7 +2,6 @@
 name: neuron-bvh-59
 units: cm
 up: y
-rest: bind
 detect: [Hips, Spine3, LeftHandThumb1, LeftInHandIndex]
 joints:
   pelvis: Hips
@@ -27,12 +26,9 @@ joints:
   r_shoulder: RightArm
   r_elbow: RightForeArm
   r_wrist: RightHand
-ends:
+ends:                   # as the automatic map finds them (motionprior-data rig FILE)
   head: Head:end
-  l_wrist: LeftHandMiddle1
-  r_wrist: RightHandMiddle1
-  l_toe: {extend: 0.35}                # toe tip 35% of the ankle-toe length further on
+  r_wrist: RightHandMiddle3:end
+  l_wrist: LeftHandMiddle3:end
   r_toe: {extend: 0.35}
-# limb twist so elbows flex about -/+Y and knees about +X (from the data:
-#   motionprior-data calibrate-rig neuron-bvh-59,neuron-bvh-60-ref)
-twist: {l_shoulder: 17.85, r_shoulder: 3.35, l_hip: 2.8, r_hip: 6.02}
+  l_toe: {extend: 0.35}

@@ -13,7 +13,7 @@ import numpy as np
 
 from motionprior.data.io import MotionFormatError, load_motion
 from motionprior.data.motion import Motion
-from motionprior.data.retarget import build_tpose, to_canonical
+from motionprior.data.retarget import to_canonical
 from motionprior.data.rigs import load_rig
 from motionprior.ops.so3 import rotation_angle
 
@@ -192,7 +192,7 @@ def load_clip(
     if fps is not None:
         motion = motion.resample(fps)
     if retarget:
-        motion = to_canonical(motion, tpose=build_tpose(rig, motion.skeleton))
+        motion = to_canonical(motion, rig)
     return motion
 
 

@@ -1,212 +1,310 @@
-"""Retargeting any rig onto the canonical body, with rest-pose normalisation.
+"""Retargeting any humanoid rig onto the canonical body, by geometry.
 
-For a rig we first build its *T-pose*: start from its rest pose (the bind pose, or a pose
-taken from its own data) and, top-down, swing each bone that the canonical body follows onto
-the canonical T-pose direction (the pelvis and chest by two directions, up and left, which
-also fixes the facing). With G_T the global rotation of a native joint in that T-pose and
-G(t) its global rotation at frame t, the canonical joint takes
+A canonical joint's global frame is built from where the rig's joints are (world positions
+from FK of the native motion), not from the rig's joint frames: in the canonical T-pose every
+frame is the world's (canonical.py), and at frame t each joint's frame is the rotation that
+takes its T-pose bone direction onto where its bone points, with the twist about the bone set
+anatomically:
 
-    R_can(t) = W G(t) G_T^T W^T          (W: the rig's world axes -> Y up)
+- pelvis: the hip line (r_hip -> l_hip) is +X, the lumbar direction (hips -> spine) is +Y;
+- chest (spine2): the shoulder line is +X, the spine below is +Y, carried by the rig's chest
+  joint (the neck and collars sit on it, so their positions stay exact);
+- spine, spine1: their bone, twisted between the hip line (below) and the shoulder line;
+- neck, collars: their bone, with no twist of their own (the minimal swing from the chest);
+- shoulders, elbows, hips, knees: their bone, twisted so that the hinge (elbow, knee) flexes
+  about the canonical axis: the flexion axis is upper x lower segment direction; as the limb
+  straightens that axis vanishes and the rig's own mean hinge axis, carried by its upper
+  segment, takes over (weights |n| and 1 - |n|: no threshold);
+- head, wrists, ankles, toes (segments with no further joint to aim at): their bone where
+  they have an end point, their twist from the rig's own joint orientation, offset once per
+  clip so that on average it is the parent's frame swung onto the bone.
 
-so R_can is the identity exactly when the segment is as in the T-pose: the same physical
-posture gives the same canonical rotations whatever the rig's rest pose or joint frames.
-Canonical offsets are the T-pose bone vectors, so bone lengths stay the subject's own.
+Constants taken from a clip (mean hinge axes, end-segment offsets) are frame-invariant: a rig
+that expresses its joints in other frames, or names them otherwise, gives the same canonical
+motion. local = parent_global^T @ global; canonical offsets are the subject's own bone vectors
+in the parent's canonical frame (mean over frames), so positions follow the rig's.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
-from scipy.spatial.transform import Rotation
 
 from motionprior.data import canonical
 from motionprior.data.motion import Motion
-from motionprior.data.rigs import Rig, detect_rig, rest_rotations
+from motionprior.data.rigs import Rig, detect_rig
 from motionprior.data.skeleton import Skeleton
 from motionprior.ops.kinematics import ForwardKinematics
-from motionprior.ops.so3 import frame_alignment, minimal_rotation, rotation_angle
 
 _UP_TO_Y = {"y": np.eye(3), "z": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])}
 _MIN_BONE = 0.01  # metres: shorter bones cannot give a direction (cgspeed's zero-length thorax)
+_X, _Y = np.array([1.0, 0, 0]), np.array([0.0, 1, 0])
+_I = canonical.INDEX
+_T = canonical.T_DIRECTIONS
+LIMBS = (
+    ("l_shoulder", "l_elbow"),
+    ("r_shoulder", "r_elbow"),
+    ("l_hip", "l_knee"),
+    ("r_hip", "r_knee"),
+)
 
 
 @dataclass
 class TPose:
-    """A rig's T-pose: the native global rotations the canonical joints are measured from."""
+    """One native skeleton's map onto the canonical body and the constants of its clip."""
 
     rig: Rig
-    native_index: dict[str, int]  # canonical joint -> native joint it follows (mapped joints only)
-    native_global: np.ndarray  # (22, 3, 3) G_T per canonical joint (identity where static)
-    world: np.ndarray  # (3, 3) W
+    native_index: dict[str, int]  # canonical joint -> native joint it follows (mapped joints)
+    world: np.ndarray  # (3, 3) W: the rig's world axes -> Y up
     skeleton: Skeleton  # the canonical skeleton with this subject's bone lengths
+    frames: dict[str, np.ndarray] = field(default_factory=dict)  # joint -> (3, 3) native->canon
+    hinges: dict[str, np.ndarray] = field(default_factory=dict)  # limb -> (3,) axis, native
+    back: np.ndarray | None = None  # (22, 3, 3) K: native global ~ canonical global @ K
+    native_rest: np.ndarray | None = None  # (J, 3, 3) mean native local rotations
 
 
-def _fk_single(skeleton: Skeleton, local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    pos, rot = ForwardKinematics(skeleton)(
-        torch.zeros(3, dtype=torch.float64), torch.as_tensor(local)
+# --- small batched rotation helpers (..., 3) / (..., 3, 3) ------------------------------
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _basis(p: np.ndarray, s: np.ndarray) -> np.ndarray:
+    p = _unit(p)
+    s = _unit(s - np.sum(s * p, -1, keepdims=True) * p)
+    return np.stack([p, s, np.cross(p, s)], axis=-1)
+
+
+def _frame(u: np.ndarray, v: np.ndarray, u_to: np.ndarray, v_to: np.ndarray) -> np.ndarray:
+    """Rotations taking the canonical pair (u_to exact, v_to near) onto (u, v): (T, 3, 3)."""
+    b = _basis(np.broadcast_to(u_to, u.shape), np.broadcast_to(v_to, u.shape))
+    return _basis(u, v) @ np.swapaxes(b, -1, -2)
+
+
+def _swing(g: np.ndarray, t_dir: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """g turned by the minimal rotation taking g @ t_dir onto d (twist-free relative to g)."""
+    a, b = _unit(g @ t_dir), _unit(d)
+    v, c = np.cross(a, b), np.sum(a * b, -1)
+    k = np.zeros(a.shape + (3,))
+    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    k = k - np.swapaxes(k, -1, -2)
+    s = np.eye(3) + k + (k @ k) / np.maximum(1 + c, 1e-9)[..., None, None]
+    return s @ g
+
+
+def _mean_rotation(m: np.ndarray) -> np.ndarray:
+    """The rotation nearest a sum of rotations (chordal mean): (..., 3, 3) -> (3, 3)."""
+    u, _, vt = np.linalg.svd(m.reshape(-1, 3, 3).sum(0))
+    return u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+
+
+def _halfway(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ (half the rotation from a to b), batched."""
+    from scipy.spatial.transform import Rotation
+
+    rel = Rotation.from_matrix((np.swapaxes(a, -1, -2) @ b).reshape(-1, 3, 3)).as_rotvec()
+    return a @ Rotation.from_rotvec(0.5 * rel).as_matrix().reshape(a.shape)
+
+
+# --- the retarget -----------------------------------------------------------------------
+
+
+def native_fk(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+    """World joint positions (T, J, 3) and rotations (T, J, 3, 3) of a native motion."""
+    lt = None if motion.local_translations is None else torch.as_tensor(motion.local_translations)
+    pos, rot = ForwardKinematics(motion.skeleton)(
+        torch.as_tensor(motion.root_positions), torch.as_tensor(motion.local_rotations), lt
     )
     return pos.numpy(), rot.numpy()
 
 
-def build_tpose(rig: Rig, skeleton: Skeleton) -> TPose:
-    """Normalise the rig's rest pose to the canonical T-pose (see module docstring).
+def rig_for(motion: Motion) -> Rig:
+    """The rig of a native motion: a pinned YAML, else the automatic map from its pose."""
+    pos, _ = native_fk(motion.slice(0, min(motion.num_frames, 600)))
+    return detect_rig(motion.skeleton, pos[:: max(1, len(pos) // 60)])
 
-    Each followed joint is swung from *its own* rest frame onto its canonical direction,
-    independently of its parents' swings: the result does not depend on the order of swings,
-    and a segment's twist comes only from its own rest orientation. Bone vectors below a joint
-    turn with that joint's swing, so lengths are kept.
-    """
-    world = _UP_TO_Y[rig.up]
-    pos, rot = _fk_single(skeleton, rest_rotations(rig, skeleton))
-    pos, rot = pos @ world.T, world @ rot  # rest pose in canonical world axes (Y up)
-    tol = np.deg2rad(rig.tolerance_deg)
-    idx = {c: skeleton.index(rig.native(c)) for c in canonical.JOINTS if rig.native(c) is not None}
 
-    def rest_point(spec: str) -> np.ndarray:
+class _Geometry:
+    """Canonical joint points, end points and native rotations of one motion, Y up."""
+
+    def __init__(self, rig: Rig, motion: Motion):
+        w = _UP_TO_Y[rig.up]
+        pos, rot = native_fk(motion)
+        self.pos, self.rot = pos @ w.T, w @ rot
+        self.rig, self.sk, self.T = rig, motion.skeleton, motion.num_frames
+        self.idx = {c: self.sk.index(rig.native(c)) for c in canonical.JOINTS if rig.native(c)}
+        self.P = {}
+        for c in canonical.JOINTS:
+            spec = rig.joints[c]
+            if isinstance(spec, str):
+                self.P[c] = self.pos[:, self.idx[c]]
+            elif "at" in spec:
+                self.P[c] = self.point(spec["at"])
+        for c, spec in rig.joints.items():
+            if isinstance(spec, dict) and "between" in spec:
+                self.P[c] = self.P[spec["between"][1]]  # placed at the child (see module doc)
+        self.E = {c: self.point(s) for c, s in rig.ends.items() if isinstance(s, str)}
+
+    def point(self, spec: str) -> np.ndarray:
         name, _, end = spec.partition(":")
-        j = skeleton.index(name)
+        j = self.sk.index(name)
         if not end:
-            return pos[j]
-        if j not in skeleton.end_sites:
-            raise KeyError(f"rig {rig.name}: joint {name!r} has no end site")
-        return pos[j] + rot[j] @ skeleton.end_sites[j]
+            return self.pos[:, j]
+        if j not in self.sk.end_sites:
+            raise KeyError(f"rig {self.rig.name}: joint {name!r} has no end site")
+        return self.pos[:, j] + self.rot[:, j] @ self.sk.end_sites[j]
 
-    def canonical_point(c: str) -> np.ndarray | None:
-        spec = rig.joints[c]
-        if isinstance(spec, str):
-            return pos[idx[c]]
-        return rest_point(spec["at"]) if "at" in spec else None
+    def usable(self, d: np.ndarray) -> bool:
+        return bool(np.median(np.linalg.norm(d, axis=-1)) > _MIN_BONE)
 
-    def aim_point(c: str) -> np.ndarray | None:
-        """Where joint c's bone points: its first usable descendant on the primary chain."""
-        origin = pos[idx[c]]
+    def aim(self, c: str) -> np.ndarray | None:
+        """(T, 3) from joint c to the first point down its primary chain far enough away."""
         child = canonical.PRIMARY_CHILD[c]
         while child is not None:
-            q = canonical_point(child)
-            if q is not None and np.linalg.norm(q - origin) > _MIN_BONE:
-                return q
+            d = self.P[child] - self.P[c]
+            if self.usable(d):
+                return d
             child = canonical.PRIMARY_CHILD[child]
-        end = rig.ends.get(c)
-        if isinstance(end, str):
-            q = rest_point(end)
-            if np.linalg.norm(q - origin) > _MIN_BONE:
-                return q
+        if c in self.E and self.usable(self.E[c] - self.P[c]):
+            return self.E[c] - self.P[c]
         return None
 
-    # swing[c]: the rotation taking joint c's rest frame (and the bones it carries) to T
-    swing = {c: np.eye(3) for c in canonical.JOINTS}
-    for c in idx:
-        target = aim_point(c)
-        if target is None:
-            continue  # a tip without a usable end site keeps its rest frame
-        bone = target - pos[idx[c]]
-        want = canonical.T_DIRECTIONS[canonical.INDEX[c]]
-        if c in canonical.SECONDARY:
-            a, b = (canonical_point(x) for x in canonical.SECONDARY[c])
-            s = frame_alignment(bone, a - b, want, np.array([1.0, 0, 0]))
-        elif c in canonical.YAW_ONLY:
-            # feet keep the rig's own flat-foot pitch; only their heading is set to forward
-            u = bone / np.linalg.norm(bone)
-            s = minimal_rotation(u, np.array([0.0, u[1], np.hypot(u[0], u[2])]))
-        else:
-            s = minimal_rotation(bone, want)
-        if rotation_angle(s) > tol:
-            swing[c] = s
-    for limb, degrees in rig.twist.items():
-        # Anatomical twist of a limb and its hinge about the limb's own (straight) axis: no
-        # position moves, only the frames in which the elbow or knee hinge is measured.
-        q = Rotation.from_rotvec(
-            np.deg2rad(degrees) * canonical.T_DIRECTIONS[canonical.INDEX[limb]]
-        )
-        hinge = canonical.HINGES[limb][0]
-        for c in (limb, hinge):
-            swing[c] = q.as_matrix() @ swing[c]
 
-    native_global = np.broadcast_to(np.eye(3), (len(canonical.JOINTS), 3, 3)).copy()
-    for c, n in idx.items():
-        native_global[canonical.INDEX[c]] = world.T @ swing[c] @ rot[n]  # back in rig axes
-    # T-pose offsets: rest bone vectors turned by the swing of the joint that carries them
-    offsets = np.zeros((len(canonical.JOINTS), 3))
-    for i, c in enumerate(canonical.JOINTS):
-        p = canonical.PARENTS[i]
-        here = canonical_point(c)
-        there = canonical_point(canonical.JOINTS[p]) if p >= 0 else None
-        if here is not None and there is not None:
-            offsets[i] = swing[canonical.JOINTS[p]] @ (here - there)
-    for c, spec in rig.joints.items():  # joints the rig lacks between its parent and child
-        if not (isinstance(spec, dict) and "between" in spec):
+def _solve(geo: _Geometry, frames: dict, hinges: dict) -> dict[str, np.ndarray]:
+    """Global canonical frames {joint: (T, 3, 3)}; missing constants are taken from `geo` and
+    stored into `frames` / `hinges`."""
+    G: dict[str, np.ndarray] = {}
+    P, rig = geo.P, geo.rig
+
+    def rigid(c: str, ref: np.ndarray) -> np.ndarray:
+        """The rig's joint c, offset by a constant so that on average it is `ref`."""
+        if c not in geo.idx:
+            return ref
+        r = geo.rot[:, geo.idx[c]]
+        if c not in frames:
+            frames[c] = _mean_rotation(np.swapaxes(r, -1, -2) @ ref)
+        return r @ frames[c]
+
+    def swung(c: str, parent: str) -> np.ndarray:
+        d = geo.aim(c)
+        return G[parent] if d is None else _swing(G[parent], _T[_I[c]], d)
+
+    mid = 0.5 * (P["l_hip"] + P["r_hip"])
+    lumbar = next(
+        (P[s] - mid for s in ("spine", "spine1", "spine2", "neck") if geo.usable(P[s] - mid)),
+        None,
+    )
+    if lumbar is None:
+        raise ValueError(f"rig {rig.name}: the spine does not rise above the hips")
+    G["pelvis"] = _frame(P["l_hip"] - P["r_hip"], lumbar, _X, _Y)
+    below = P["spine2"] - P["spine1"]
+    if not geo.usable(below) or not isinstance(rig.joints["spine1"], str):
+        below = P["spine2"] - P["spine"]
+    shoulders = P["l_shoulder"] - P["r_shoulder"]
+    G["spine2"] = rigid("spine2", _frame(shoulders, below, _X, _Y))
+    x_pelvis, x_chest = G["pelvis"][..., 0], G["spine2"][..., 0]
+    for c, w in (("spine", 1 / 3), ("spine1", 2 / 3)):
+        if not isinstance(rig.joints[c], str) or geo.aim(c) is None:
             continue
-        a, b = spec["between"]
-        i, ib = canonical.INDEX[c], canonical.INDEX[b]
-        if canonical.PARENTS[i] != canonical.INDEX[a] or canonical.PARENTS[ib] != i:
-            raise ValueError(
-                f"rig {rig.name}: 'between' joint {c} must sit between parent and child"
-            )
-        # placed at the child (zero-length second segment): it takes half of the bend (see
-        # to_canonical) and the child still sits exactly where the rig puts it
-        offsets[i] = swing[a] @ (canonical_point(b) - canonical_point(a))
-        offsets[ib] = 0.0
-    ends = {}
-    for c in canonical.END_JOINTS:
-        spec, i = rig.ends.get(c), canonical.INDEX[c]
-        if isinstance(spec, str):
-            ends[i] = swing[c] @ (rest_point(spec) - canonical_point(c))
-        elif isinstance(spec, dict) and "extend" in spec:
-            ends[i] = spec["extend"] * offsets[i]
-    skel = Skeleton(
-        list(canonical.JOINTS), list(canonical.PARENTS), offsets, None, ends, "canonical"
-    )
-    return TPose(rig, idx, native_global, world, skel)
-
-
-def to_canonical(motion: Motion, rig: Rig | None = None, tpose: TPose | None = None) -> Motion:
-    """Retarget `motion` onto the canonical body (rig detected from joint names if omitted)."""
-    if tpose is None:
-        tpose = build_tpose(rig or detect_rig(motion.skeleton), motion.skeleton)
-    fk = ForwardKinematics(motion.skeleton)
-    lt = None if motion.local_translations is None else torch.as_tensor(motion.local_translations)
-    pos, rot = fk(
-        torch.as_tensor(motion.root_positions), torch.as_tensor(motion.local_rotations), lt
-    )
-    pos, rot = pos.numpy(), rot.numpy()
-    w = tpose.world
-    T, C = motion.num_frames, len(canonical.JOINTS)
-    glob = np.empty((T, C, 3, 3))
-    for i, c in enumerate(canonical.JOINTS):
-        if c in tpose.native_index:
-            glob[:, i] = w @ rot[:, tpose.native_index[c]] @ tpose.native_global[i].T @ w.T
-        else:
-            glob[:, i] = glob[:, canonical.PARENTS[i]]
-    for c, spec in tpose.rig.joints.items():
-        # A joint the rig lacks between two it has (Bandai's and Boxing's middle spine) takes
-        # half of the bend between them, as a real spine spreads it over its joints; it sits at
-        # the child's position, so positions are the rig's own.
+        G[c] = _frame(geo.aim(c), (1 - w) * x_pelvis + w * x_chest, _Y, _X)
+    for c, spec in rig.joints.items():  # a joint the rig lacks takes half of the bend
         if isinstance(spec, dict) and "between" in spec:
-            ia, ib = canonical.INDEX[spec["between"][0]], canonical.INDEX[spec["between"][1]]
-            bend = Rotation.from_matrix(np.swapaxes(glob[:, ia], -1, -2) @ glob[:, ib]).as_rotvec()
-            glob[:, canonical.INDEX[c]] = glob[:, ia] @ Rotation.from_rotvec(0.5 * bend).as_matrix()
+            G[c] = _halfway(G[spec["between"][0]], G[spec["between"][1]])
+    for c in ("spine", "spine1"):
+        G.setdefault(c, G["pelvis"] if c == "spine" else G["spine"])
+    G["neck"] = swung("neck", "spine2")
+    G["head"] = rigid("head", swung("head", "neck"))
+    for s in "lr":
+        G[f"{s}_collar"] = swung(f"{s}_collar", "spine2")
+    for upper, hinge in LIMBS:
+        a, b = geo.aim(upper), geo.aim(hinge)
+        if a is None or b is None or upper not in geo.idx:
+            raise ValueError(f"rig {rig.name}: {upper} and {hinge} need bones to point along")
+        n = np.cross(_unit(a), _unit(b))  # flexion axis, |n| = sin(flexion)
+        r = geo.rot[:, geo.idx[upper]]
+        if upper not in hinges:
+            hinges[upper] = _unit((np.swapaxes(r, -1, -2) @ n[..., None])[..., 0].sum(0))
+        f = r @ hinges[upper]
+        v = n + (1 - np.linalg.norm(n, axis=-1, keepdims=True)) * f
+        h = np.asarray(canonical.HINGES[upper][1])
+        G[upper], G[hinge] = _frame(a, v, _T[_I[upper]], h), _frame(b, v, _T[_I[hinge]], h)
+    for s in "lr":
+        G[f"{s}_wrist"] = rigid(f"{s}_wrist", swung(f"{s}_wrist", f"{s}_elbow"))
+        G[f"{s}_ankle"] = rigid(f"{s}_ankle", swung(f"{s}_ankle", f"{s}_knee"))
+        toe = f"{s}_toe"
+        G[toe] = rigid(toe, swung(toe, f"{s}_ankle")) if toe in geo.idx else G[f"{s}_ankle"]
+    return G
+
+
+def _retarget(motion: Motion, rig: Rig, tpose: TPose | None) -> tuple[TPose, Motion]:
+    geo = _Geometry(rig, motion)
+    frames = {} if tpose is None else tpose.frames
+    hinges = {} if tpose is None else tpose.hinges
+    G = _solve(geo, frames, hinges)
+    glob = np.stack([G[c] for c in canonical.JOINTS], axis=1)  # (T, 22, 3, 3)
     parents = np.array(canonical.PARENTS)
     local = glob.copy()
     local[:, 1:] = np.swapaxes(glob[:, parents[1:]], -1, -2) @ glob[:, 1:]
-    root = pos[:, tpose.native_index["pelvis"]] @ w.T
-    return Motion(motion.name, motion.fps, tpose.skeleton, root, local)
+    if tpose is None:
+        offsets = np.zeros((len(canonical.JOINTS), 3))
+        for i, c in enumerate(canonical.JOINTS[1:], start=1):
+            p = canonical.JOINTS[parents[i]]
+            d = (np.swapaxes(G[p], -1, -2) @ (geo.P[c] - geo.P[p])[..., None])[..., 0]
+            offsets[i] = d.mean(0)
+        ends = {}
+        for c in canonical.END_JOINTS:
+            spec, i = rig.ends.get(c), _I[c]
+            if isinstance(spec, str):
+                d = (np.swapaxes(G[c], -1, -2) @ (geo.E[c] - geo.P[c])[..., None])[..., 0]
+                ends[i] = d.mean(0)
+            elif isinstance(spec, dict) and "extend" in spec:
+                ends[i] = spec["extend"] * offsets[i]
+        skel = Skeleton(
+            list(canonical.JOINTS), list(canonical.PARENTS), offsets, None, ends, "canonical"
+        )
+        back = np.broadcast_to(np.eye(3), glob.shape[1:]).copy()
+        for c, n in geo.idx.items():
+            back[_I[c]] = _mean_rotation(np.swapaxes(G[c], -1, -2) @ geo.rot[:, n])
+        tpose = TPose(
+            rig,
+            geo.idx,
+            _UP_TO_Y[rig.up],
+            skel,
+            frames,
+            hinges,
+            back,
+            np.stack([_mean_rotation(r) for r in np.swapaxes(motion.local_rotations, 0, 1)]),
+        )
+    root = geo.P["pelvis"]
+    return tpose, Motion(motion.name, motion.fps, tpose.skeleton, root, local)
+
+
+def build_tpose(rig: Rig | None, motion: Motion) -> TPose:
+    """The canonical body of `motion`'s skeleton (joint map, bone lengths, clip constants)."""
+    return _retarget(motion, rig or rig_for(motion), None)[0]
+
+
+def to_canonical(motion: Motion, rig: Rig | None = None, tpose: TPose | None = None) -> Motion:
+    """Retarget `motion` onto the canonical body (rig: pinned YAML or automatic if omitted;
+    tpose: constants from another clip of the same skeleton, default from this one)."""
+    if tpose is not None:
+        return _retarget(motion, tpose.rig, tpose)[1]
+    return _retarget(motion, rig or rig_for(motion), None)[1]
 
 
 def hinge_axes(motions: list[Motion], min_angle_deg: float = 20.0) -> dict[str, np.ndarray]:
-    """Mean flexion axis of each canonical hinge (elbows, knees) over canonical motions.
+    """Mean flexion axis of each canonical hinge (elbows, knees) over canonical motions: the
+    principal direction of its rotation vectors over frames flexed more than
+    `min_angle_deg` (a measurement for tests and reports, not used by the retarget)."""
+    from scipy.spatial.transform import Rotation
 
-    The axis is the principal direction of the hinge's rotation vectors over frames flexed by
-    more than `min_angle_deg`, signed to agree with their mean. Returns hinge -> (3,) unit axis.
-    """
     out = {}
     for hinge, _ in canonical.HINGES.values():
         rv = np.concatenate(
-            [
-                Rotation.from_matrix(m.local_rotations[:, canonical.INDEX[hinge]]).as_rotvec()
-                for m in motions
-            ]
+            [Rotation.from_matrix(m.local_rotations[:, _I[hinge]]).as_rotvec() for m in motions]
         )
         rv = rv[np.linalg.norm(rv, axis=1) > np.deg2rad(min_angle_deg)]
         if len(rv) < 10:
@@ -216,51 +314,31 @@ def hinge_axes(motions: list[Motion], min_angle_deg: float = 20.0) -> dict[str, 
     return out
 
 
-def calibrate_twist(clips: list[tuple[Rig, Motion]]) -> dict[str, float]:
-    """Twist angles (degrees) per limb that put each hinge's flexion axis on the canonical one.
-
-    `clips` are native motions with their rigs (one rig, or a family of rigs of one skeleton
-    that should share the values); the result is what `rig.twist` should hold.
-    """
-    from dataclasses import replace
-
-    canon = [to_canonical(m, replace(rig, twist={})) for rig, m in clips]
-    axes = hinge_axes(canon)
-    twist = {}
-    for limb, (hinge, want) in canonical.HINGES.items():
-        if hinge not in axes:
-            continue
-        d = canonical.T_DIRECTIONS[canonical.INDEX[limb]]
-        a = axes[hinge] - (axes[hinge] @ d) * d  # the part of the axis a twist about d can move
-        h = np.asarray(want)
-        twist[limb] = round(float(np.degrees(np.arctan2(d @ np.cross(a, h), a @ h))), 2)
-    return twist
-
-
 def from_canonical(motion: Motion, tpose: TPose, native: Skeleton) -> Motion:
     """The inverse retarget: a canonical motion on the native skeleton `tpose` was built from.
 
-    Joints the canonical body follows take their canonical orientation back through the
-    T-pose (G = W^T R_can W G_T); the others keep their rest rotation. The root is placed so
-    that the native pelvis lands on the canonical root.
+    Joints the canonical body follows take their canonical orientation through the clip's
+    mean offset (G_native = W^T G_can K); the others keep their mean local rotation of that
+    clip. The root is placed so that the native pelvis lands on the canonical root.
     """
     w = tpose.world
     T = motion.num_frames
-    rest = rest_rotations(tpose.rig, native)
     parents = native.parents
-    follows = {n: canonical.INDEX[c] for c, n in tpose.native_index.items()}
-    fk_can = ForwardKinematics(motion.skeleton)
-    _, glob_can = fk_can(
+    follows = {n: _I[c] for c, n in tpose.native_index.items()}
+    _, glob_can = ForwardKinematics(motion.skeleton)(
         torch.as_tensor(motion.root_positions), torch.as_tensor(motion.local_rotations)
     )
     glob_can = glob_can.numpy()
+    rest = tpose.native_rest
+    if rest is None or len(rest) != native.num_joints:
+        rest = np.broadcast_to(np.eye(3), (native.num_joints, 3, 3))
     glob = np.empty((T, native.num_joints, 3, 3))
     local = np.empty_like(glob)
     for n in range(native.num_joints):
         p = parents[n]
         if n in follows:
             i = follows[n]
-            glob[:, n] = w.T @ glob_can[:, i] @ w @ tpose.native_global[i]
+            glob[:, n] = w.T @ glob_can[:, i] @ tpose.back[i]
             local[:, n] = glob[:, n] if p < 0 else np.swapaxes(glob[:, p], -1, -2) @ glob[:, n]
         else:
             local[:, n] = rest[n]

@@ -7,6 +7,13 @@ MPJPE (cm, world-frame joint positions, no alignment), MPJRE (degrees: mean abso
 difference of the axis-angle components of the 22 joints' rotations, the root's global
 orientation and the 21 local ones) and jitter (mean jerk of the joint positions, m/s^3,
 computed at 60 Hz; the literature prints it in 10^2 m/s^3).
+
+Two figures that no body convention can move (they depend on positions and world
+orientations only, not on how a rig or the canonical body splits a rotation between joints):
+the world-frame bone-direction error (degrees between the reconstructed and reference
+direction of every bone, parent joint -> joint, averaged over bones and frames) and the
+observed segments' orientation error (geodesic angle between reconstructed and reference
+world orientations of the segments a marker sits on: the root and the joints with a marker).
 """
 
 from __future__ import annotations
@@ -36,6 +43,9 @@ class SequenceErrors:
     rotvec_abs_deg: (T, J) mean absolute axis-angle component difference per joint (MPJRE's
               term; the root's is its global orientation).
     jerk:     (2,) mean jerk (m/s^3) at 60 Hz of the reconstruction and of the reference.
+    bone_deg: (T, J) angle between reconstructed and reference world direction of the bone
+              from each joint's parent to it (NaN for the root and zero-length bones).
+    seg_deg:  (T, J) geodesic angle between reconstructed and reference world orientations.
     """
 
     name: str
@@ -45,6 +55,8 @@ class SequenceErrors:
     jitter: np.ndarray
     rotvec_abs_deg: np.ndarray | None = None
     jerk: np.ndarray | None = None
+    bone_deg: np.ndarray | None = None
+    seg_deg: np.ndarray | None = None
 
 
 def sequence_errors(
@@ -61,13 +73,14 @@ def sequence_errors(
     T = reference.num_frames
     rec = local_rotations[:T]
     rot = np.degrees(rotation_angle(np.swapaxes(reference.local_rotations, -1, -2) @ rec))
-    p_ref, _ = ForwardKinematics(reference.skeleton)(
+    p_ref, g_ref = ForwardKinematics(reference.skeleton)(
         torch.as_tensor(reference.root_positions), torch.as_tensor(reference.local_rotations)
     )
-    p_rec, _ = ForwardKinematics(skeleton or reference.skeleton)(
+    p_rec, g_rec = ForwardKinematics(skeleton or reference.skeleton)(
         torch.as_tensor(root_positions[:T]), torch.as_tensor(rec)
     )
     p_ref, p_rec = p_ref.numpy(), p_rec.numpy()
+    seg = np.degrees(rotation_angle(np.swapaxes(g_ref.numpy(), -1, -2) @ g_rec.numpy()))
     pos = 100.0 * np.linalg.norm(p_rec - p_ref, axis=-1)
     rotvec = np.degrees(
         np.abs(_rotvec(rec) - _rotvec(reference.local_rotations)).mean(axis=-1)
@@ -80,7 +93,23 @@ def sequence_errors(
         np.array([_jitter(p_rec, reference.fps), _jitter(p_ref, reference.fps)]),
         rotvec,
         np.array([jerk(p_rec, reference.fps), jerk(p_ref, reference.fps)]),
+        bone_direction_errors(p_rec, p_ref, reference.skeleton.parents),
+        seg,
     )
+
+
+def bone_direction_errors(p_rec: np.ndarray, p_ref: np.ndarray, parents: list[int]) -> np.ndarray:
+    """(T, J) degrees between the world directions of the bones parent -> joint of two
+    (T, J, 3) position sets; NaN for the root and for bones shorter than 1 mm."""
+    par = np.array(parents)
+    out = np.full(p_ref.shape[:2], np.nan)
+    j = np.flatnonzero(par >= 0)
+    a, b = p_rec[:, j] - p_rec[:, par[j]], p_ref[:, j] - p_ref[:, par[j]]
+    na, nb = np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1)
+    cos = np.sum(a * b, -1) / np.maximum(na * nb, 1e-12)
+    ang = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    out[:, j] = np.where((nb > 1e-3) & (na > 1e-3), ang, np.nan)
+    return out
 
 
 def _rotvec(r: np.ndarray) -> np.ndarray:
@@ -135,9 +164,23 @@ def summarize(
         jerks = np.array([e.jerk for e in errors])
         extra["jerk"] = float((jerks[:, 0] * frames).sum() / frames.sum())
         extra["jerk_ref"] = float((jerks[:, 1] * frames).sum() / frames.sum())
+    if all(e.bone_deg is not None for e in errors):
+        bone = np.concatenate([e.bone_deg for e in errors])
+        extra["bone_dir_deg"] = float(np.nanmean(bone))
+        extra["per_bone_deg"] = {
+            names[j]: float(np.nanmean(bone[:, j]))
+            for j in range(1, bone.shape[1])
+            if np.isfinite(bone[:, j]).any()
+        }
     if free_joints:
         extra["err_deg_free"] = float(rot[:, free_joints].mean())
         extra["joints_free"] = [names[j] for j in free_joints]
+        if all(e.seg_deg is not None for e in errors):
+            # observed segments: the root and the joints a marker sits on
+            seen = [0] + [j for j in joints if j not in free_joints]
+            seg = np.concatenate([e.seg_deg for e in errors])
+            extra["seg_deg"] = float(seg[:, seen].mean())
+            extra["joints_observed"] = [names[j] for j in seen]
     return {
         "err_deg": float(rot[:, joints].mean()),
         "joints": [names[j] for j in joints],

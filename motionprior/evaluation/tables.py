@@ -97,6 +97,8 @@ def tables(
         "mpjpe_cm": "MPJPE, cm",
         "mpjre_deg": "MPJRE, degrees",
         "jerk": "jitter: mean jerk at 60 Hz, m/s^3",
+        "bone_dir_deg": "world-frame bone-direction error, degrees",
+        "seg_deg": "observed segments' world orientation error, degrees",
     }.get(metric, metric)
     full, sparse = grid(jobs, "full18", metric), grid(jobs, "sparse6", metric)
     out = {}
