@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from motionprior.data import canonical
 from motionprior.data.catalog import has_tpose_first_frame
 from motionprior.data.io import load_motion
 from motionprior.data.retarget import to_canonical
@@ -47,11 +48,18 @@ def test_01_01_asf_amc_equals_fairmotion_bvh(data_dir):
     below = [amc.skeleton.index(n) for n in ("root", "lfemur", "rtoes", "lowerback", "thorax")]
     own = np.linalg.norm(fk(amc.skeleton, amc) - fk(bvh.skeleton, bvh), axis=-1)
     assert own[:, below].max() < 1e-3
-    # After retargeting, the canonical rotations are the same.
+    # After retargeting, the canonical rotations are the same, from geometry alone, except the
+    # hands: the hand bone cgspeed drops moves the fingertip, so the hand points elsewhere
     ca, cb = to_canonical(amc), to_canonical(bvh)
     ang = np.degrees(rotation_angle(np.swapaxes(ca.local_rotations, -1, -2) @ cb.local_rotations))
-    print(f"\n01_01 AMC vs BVH: canonical rotation difference mean {ang.mean():.5f} deg")
-    assert ang.mean() < 0.5
+    per_joint = dict(zip(canonical.JOINTS, ang.mean(axis=0), strict=True))
+    hands = {j: per_joint.pop(j) for j in ("l_wrist", "r_wrist")}
+    print(
+        f"\n01_01 AMC vs BVH: canonical rotations {ang.mean():.3f} deg mean; "
+        f"worst body joint {max(per_joint.values()):.4f}; wrists {hands}"
+    )
+    assert max(per_joint.values()) < 0.05
+    assert max(hands.values()) < 20
 
 
 def test_02_01_on_another_subjects_bones_reported(data_dir):
@@ -64,7 +72,12 @@ def test_02_01_on_another_subjects_bones_reported(data_dir):
     ca, cb = to_canonical(amc), to_canonical(bvh)
     ang = np.degrees(rotation_angle(np.swapaxes(ca.local_rotations, -1, -2) @ cb.local_rotations))
     root = np.linalg.norm(amc.root_positions - bvh.root_positions, axis=1)
+    per_joint = dict(zip(canonical.JOINTS, ang.mean(axis=0), strict=True))
+    girdle = {
+        j: round(float(per_joint[j]), 2) for j in per_joint if "collar" in j or "shoulder" in j
+    }
     print(
+        f"\n02_01 collars and shoulders (deg): {girdle}"
         f"\n02_01 AMC vs TMoCo BVH: joint positions {d.mean() * 100:.1f} cm mean, "
         f"{d.max() * 100:.1f} cm max; root {root.mean() * 100:.1f} cm; bone offsets differ up to "
         f"{off[kept].max() * 1000:.0f} mm (bones cgspeed zeroes excepted); canonical rotations "
@@ -72,3 +85,6 @@ def test_02_01_on_another_subjects_bones_reported(data_dir):
     )
     # the same walk, not the same file: close, but clearly not identical
     assert 0.01 < d.mean() < 0.2 and 1.0 < ang.mean() < 15.0
+    # the other subject's bones move the girdle by a few degrees (collars 2.7-3.1, shoulders
+    # 5-7 on the geometric canonical body; before it, collars 16-17 from a threshold)
+    assert max(girdle.values()) < 8.0

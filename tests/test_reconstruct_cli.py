@@ -200,7 +200,7 @@ def test_input_motion_writes_canonical_native_and_metrics(data_dir, runs, tmp_pa
     assert native.skeleton.joint_names == original.skeleton.joint_names
     # the native file is the same motion: retargeted back, it lands on the canonical one
     rig = load_rig("cmu-bvh-31")
-    back = to_canonical(native, tpose=build_tpose(rig, native.skeleton))
+    back = to_canonical(native, tpose=build_tpose(rig, native))
     gap = np.linalg.norm(joint_positions(back) - joint_positions(canon), axis=-1)
     assert gap.max() < 1e-3, gap.max()
 

@@ -1,8 +1,6 @@
-"""Retargeting onto the canonical body: every clip, every rig, rest-pose normalisation."""
+"""Retargeting onto the canonical body: every clip, every rig, positions kept, frames free."""
 
 from __future__ import annotations
-
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,13 +11,7 @@ from motionprior.data import canonical
 from motionprior.data.catalog import Catalog
 from motionprior.data.io import load_motion
 from motionprior.data.motion import Motion
-from motionprior.data.retarget import (
-    build_tpose,
-    calibrate_twist,
-    from_canonical,
-    hinge_axes,
-    to_canonical,
-)
+from motionprior.data.retarget import build_tpose, from_canonical, hinge_axes, to_canonical
 from motionprior.data.rigs import detect_rig, load_rig
 from motionprior.data.skeleton import Skeleton
 from motionprior.ops.kinematics import ForwardKinematics
@@ -77,47 +69,33 @@ def test_canonical_joints_sit_on_the_native_ones(data_dir):
             err = np.linalg.norm(
                 pc[:, canonical.INDEX[c]] - pn[:, native.skeleton.index(n)], axis=-1
             )
-            # skipped native joints (CMU's upper neck, Neuron's Spine1) move what is above them
-            limit = 0.10 if c == "head" else 0.03
-            assert err.max() < limit, (clip.skeleton, c, err.max())
+            # bones point where the rig's do: only a skipped native joint between two mapped
+            # ones (CMU's upper neck) changes a bone's length, by millimetres to 2 cm
+            assert err.max() < 0.025, (clip.skeleton, c, err.max())
 
 
-def test_tpose_of_every_rig_is_the_canonical_tpose(data_dir):
-    """Identity canonical rotations: arms out along +-X, legs down, spine up, feet forward."""
+def test_identity_is_the_canonical_tpose(data_dir):
+    """Identity canonical rotations put every bone along its T-pose direction: arms out along
+    +-X, legs down, spine up, feet forward (the canonical offsets are the bones' directions)."""
+    cat = Catalog.read(data_dir)
     for clip in one_per_rig(data_dir):
-        native = load_motion(data_dir / clip.path, asf=data_dir / clip.asf if clip.asf else None)
-        rig = load_rig(clip.skeleton)
-        tp = build_tpose(rig, native.skeleton)
-        tol = max(rig.tolerance_deg, 1e-3) + 1.0
+        sk = cat.load(clip).skeleton
         for c, (_, _, want) in zip(canonical.JOINTS, canonical.CANONICAL, strict=True):
             child = canonical.PRIMARY_CHILD[c]
-            if child is None or c in canonical.YAW_ONLY or c == "pelvis":
+            if child is None or c == "pelvis":
                 continue
-            bone = tp.skeleton.offsets[canonical.INDEX[child]]
+            bone = sk.offsets[canonical.INDEX[child]]
             if np.linalg.norm(bone) < 0.01:
                 continue
             angle = np.degrees(np.arccos(np.clip(bone @ want / np.linalg.norm(bone), -1, 1)))
+            # exact for every bone the canonical frame is aimed along; the chest (shoulder line
+            # and the spine below: cgspeed's chest has no bone of its own) and the ankle (carried
+            # by its rig joint while the toe bends) keep their segment's shape: the neck leans
+            # forward (Boxing's chest curves 28 degrees), the foot points
+            tol = {"spine2": 30.0, "l_ankle": 15.0, "r_ankle": 15.0}.get(c, 1e-3)
             assert angle < tol, (clip.skeleton, c, angle)
-        foot = tp.skeleton.offsets[canonical.INDEX["l_toe"]]
+        foot = sk.offsets[canonical.INDEX["l_toe"]]
         assert foot[2] > 0.9 * np.hypot(foot[0], foot[2])  # points forward
-
-
-def test_same_posture_same_canonical_rotations_whatever_the_rest_pose(data_dir):
-    """A rig whose rest is an A-pose (arms 45 deg down) gives the rotations of the T-pose rig.
-
-    Minimal swings leave a rest-dependent residual twist of the arm (2-3 deg here), which the
-    limb-twist calibration removes: each rig is calibrated on its own clips, as a new rig is.
-    """
-    cat = Catalog.read(data_dir)
-    motions = [cat.load(c, retarget=False) for c in cat.select(skeleton="cmu-bvh-31").clips[:6]]
-    rig = load_rig("cmu-bvh-31")
-    a_pose = replace(rig, rest="pose", rest_pose={"LeftArm": [0, 0, -0.8], "RightArm": [0, 0, 0.8]})
-    rig = replace(rig, twist=calibrate_twist([(rig, m) for m in motions]))
-    a_pose = replace(a_pose, twist=calibrate_twist([(a_pose, m) for m in motions]))
-    for m in motions[:2]:
-        t, a = to_canonical(m, rig), to_canonical(m, a_pose)
-        ang = np.degrees(rotation_angle(np.swapaxes(t.local_rotations, -1, -2) @ a.local_rotations))
-        assert ang.mean() < 0.05 and ang.max() < 0.5, (ang.mean(), ang.max())
 
 
 def test_same_posture_same_canonical_rotations_whatever_the_joint_frames(data_dir):
@@ -141,18 +119,14 @@ def test_same_posture_same_canonical_rotations_whatever_the_joint_frames(data_di
     )
     assert np.abs(fk(other)[0] - fk(m)[0]).max() < 1e-9
     assert np.degrees(rotation_angle(np.swapaxes(local, -1, -2) @ m.local_rotations)).mean() > 30
-    rig = load_rig("cmu-bvh-31")
-    # its rest pose, in its own frames, is CMU's T-pose: L_rest = Qp^T Q
-    rest = Rotation.from_matrix(np.swapaxes(qp, -1, -2) @ q).as_rotvec()
-    other_rig = replace(
-        rig, rest="pose", rest_pose={n: list(r) for n, r in zip(sk.joint_names, rest, strict=True)}
-    )
+    rig = load_rig("cmu-bvh-31")  # the same names: the same map, no rest pose to give
+    other_rig = rig
     a, b = to_canonical(m, rig), to_canonical(other, other_rig)
     ang = np.degrees(rotation_angle(np.swapaxes(a.local_rotations, -1, -2) @ b.local_rotations))
     assert ang.max() < 1e-4  # arccos near 0 turns float64 round-off into ~1e-5 deg
 
 
-# rig families calibrated together (`motionprior-data calibrate-rig a,b,...`, 80 clips at most)
+# rig families (clips of one capture setup)
 FAMILIES = [
     ["cmu-asf", "cmu-bvh-31", "cmu-bvh-31-2008", "cmu-bvh-31-max"],
     ["bandai-bvh"],
@@ -179,7 +153,8 @@ def hinge_errors(cat, family, max_clips) -> dict[str, float]:
 
 
 def test_hinges_flex_about_the_canonical_axes(data_dir):
-    """Knees flex about +X and elbows about -/+Y on CMU and Bandai data alike."""
+    """Knees flex about +X and elbows about -/+Y on CMU and Bandai data alike (no rig number
+    sets this: the twist of the limbs comes from their hinge planes)."""
     cat = Catalog.read(data_dir)
     for family in FAMILIES[:2]:
         errs = hinge_errors(cat, family, 8)
@@ -187,25 +162,26 @@ def test_hinges_flex_about_the_canonical_axes(data_dir):
 
 
 @pytest.mark.slow
-def test_limb_twists_in_conf_rig_match_the_data(data_dir):
-    """Regression check of conf/rig twists: on the clips they were calibrated from, every
-    family's hinges flex about the canonical axes."""
+def test_hinges_of_every_family_flex_about_the_canonical_axes(data_dir):
+    """Every rig family, with nothing calibrated: hinges flex about the canonical axes."""
     cat = Catalog.read(data_dir)
     for family in FAMILIES:
-        errs = hinge_errors(cat, family, 80)
+        errs = hinge_errors(cat, family, 40)
         assert max(errs.values()) < 5, (family, errs)
 
 
 def test_back_to_the_native_rig(data_dir):
-    """from_canonical(to_canonical(m)) gives every followed joint its own global orientation."""
+    """from_canonical(to_canonical(m)) puts every mapped native joint back where it was (the
+    canonical frames are not the rig's: its own twist distribution is not restored, where its
+    bones point is), the pelvis exactly."""
     cat = Catalog.read(data_dir)
     for clip in one_per_rig(data_dir):
         native = cat.load(clip, retarget=False).slice(0, 60)
-        tp = build_tpose(load_rig(clip.skeleton), native.skeleton)
+        tp = build_tpose(load_rig(clip.skeleton), native)
         back = from_canonical(to_canonical(native, tpose=tp), tp, native.skeleton)
-        (p1, g1), (p2, g2) = fk(native), fk(back)
+        (p1, _), (p2, _) = fk(native), fk(back)
         idx = [tp.native_index[c] for c in canonical.JOINTS if c in tp.native_index]
-        ang = np.degrees(rotation_angle(np.swapaxes(g1[:, idx], -1, -2) @ g2[:, idx]))
-        assert ang.max() < 1e-3, clip.skeleton
+        err = np.linalg.norm(p1[:, idx] - p2[:, idx], axis=-1)
+        assert err.max() < 0.03, (clip.skeleton, err.max())
         pelvis = tp.native_index["pelvis"]
         assert np.abs(p1[:, pelvis] - p2[:, pelvis]).max() < 1e-9

@@ -2,16 +2,14 @@
 
 motionprior-data info [--root DIR] [--category C] [--skeleton S]
 motionprior-data download cmu --trials 02_01,13_32 --out DIR
-motionprior-data rest-pose FILE --frame N          # a rig's rest_pose block from a frame
-motionprior-data calibrate-rig RIG [--root DIR]     # twist angles for conf/rig/RIG.yaml
+motionprior-data rig FILE                          # the detected joint map, as a conf/rig YAML
+motionprior-data canonical FILE --out OUT.bvh      # any humanoid file on the canonical body
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-
-import yaml
 
 from motionprior.data import download
 from motionprior.data.paths import default_data_root
@@ -28,35 +26,44 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
-def _rest_pose(args: argparse.Namespace) -> int:
+def _native(args: argparse.Namespace):
+    """The file's motion in its rig's units, with the rig (pinned YAML, --rig, or detected)."""
+    from motionprior.data.catalog import has_tpose_first_frame
     from motionprior.data.io import load_motion
-    from motionprior.data.rigs import rest_pose_from_frame
+    from motionprior.data.retarget import rig_for
+    from motionprior.data.rigs import load_rig
 
-    m = load_motion(args.file)
-    if not 0 <= args.frame < m.num_frames:
-        print(f"frame {args.frame} out of range: {args.file} has {m.num_frames}", file=sys.stderr)
-        return 2
-    block = {"rest_pose": rest_pose_from_frame(m.local_rotations[args.frame], m.skeleton)}
-    print(f"# frame {args.frame} of {args.file}")
-    print(yaml.safe_dump(block, sort_keys=False, default_flow_style=None, width=120), end="")
+    asf = getattr(args, "asf", None)
+    first = load_motion(args.file, asf=asf)
+    rig = load_rig(args.rig) if getattr(args, "rig", None) else rig_for(first)
+    units = "auto" if rig.units in ("asf", "auto") else rig.units
+    motion = load_motion(args.file, asf=asf, units=units)
+    if has_tpose_first_frame(motion):  # a calibration pose glued on, as the catalog drops
+        motion = motion.slice(1)
+    return motion, rig
+
+
+def _rig(args: argparse.Namespace) -> int:
+    from motionprior.data.rigs import pinned_rig
+
+    motion, rig = _native(args)
+    pinned = pinned_rig(motion.skeleton)
+    how = f"pinned in conf/rig/{pinned.name}.yaml" if pinned else "detected automatically"
+    print(f"# joint map of {args.file} ({how}); pin it as conf/rig/<name>.yaml to override")
+    print(rig.to_yaml(), end="")
     return 0
 
 
-def _calibrate(args: argparse.Namespace) -> int:
-    from motionprior.data.catalog import Catalog
-    from motionprior.data.retarget import calibrate_twist
-    from motionprior.data.rigs import load_rig
+def _canonical(args: argparse.Namespace) -> int:
+    from motionprior.data.io import save_bvh
+    from motionprior.data.retarget import to_canonical
 
-    cat = Catalog.read(args.root, args.catalog)
-    rigs = args.rig.split(",")
-    clips = cat.select(skeleton=rigs).clips[: args.max_clips]
-    if not clips:
-        print(f"no clips of rig(s) {rigs} in {cat.root}", file=sys.stderr)
-        return 2
-    pairs = [(load_rig(c.skeleton), cat.load(c, retarget=False)) for c in clips]
-    twist = calibrate_twist(pairs)
-    print(f"# from {len(pairs)} clips of {', '.join(rigs)}: put this in conf/rig/<rig>.yaml")
-    print(yaml.safe_dump({"twist": twist}, sort_keys=False), end="")
+    motion, rig = _native(args)
+    if args.fps:
+        motion = motion.resample(args.fps)
+    can = to_canonical(motion, rig)
+    save_bvh(can, args.out)
+    print(f"{args.file} -> {args.out}: {can.num_frames} frames at {can.fps:g} Hz, canonical body")
     return 0
 
 
@@ -82,18 +89,19 @@ def build_parser() -> argparse.ArgumentParser:
     download.add_arguments(p)
     p.set_defaults(func=download.run)
 
-    p = sub.add_parser("rest-pose", help="print a rig's rest_pose block taken from one frame")
+    p = sub.add_parser("rig", help="print the joint map of a motion file as a conf/rig YAML")
     p.add_argument("file")
-    p.add_argument("--frame", type=int, default=0)
-    p.set_defaults(func=_rest_pose)
+    p.add_argument("--asf", default=None, help="the .asf of an .amc (default: beside it)")
+    p.add_argument("--rig", default=None, help="a conf/rig label instead of detection")
+    p.set_defaults(func=_rig)
 
-    p = sub.add_parser("calibrate-rig", help="limb twist angles of a rig from its clips")
-    with_root(p)
-    p.add_argument(
-        "rig", help="rig label(s), comma-separated to pool (e.g. neuron-bvh-59,neuron-bvh-60-ref)"
-    )
-    p.add_argument("--max-clips", type=int, default=60)
-    p.set_defaults(func=_calibrate)
+    p = sub.add_parser("canonical", help="write a motion file on the canonical body (BVH)")
+    p.add_argument("file")
+    p.add_argument("--out", required=True, help="the BVH to write")
+    p.add_argument("--asf", default=None, help="the .asf of an .amc (default: beside it)")
+    p.add_argument("--rig", default=None, help="a conf/rig label instead of detection")
+    p.add_argument("--fps", type=float, default=None, help="resample first (default: keep)")
+    p.set_defaults(func=_canonical)
     return parser
 
 
@@ -101,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (FileNotFoundError, KeyError, ValueError) as e:
+    except (FileNotFoundError, KeyError, ValueError) as e:  # MotionFormatError too
         print(f"motionprior-data: error: {e}", file=sys.stderr)
         return 2
 

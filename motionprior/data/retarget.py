@@ -149,7 +149,8 @@ class _Geometry:
         self.E = {c: self.point(s) for c, s in rig.ends.items() if isinstance(s, str)}
 
     def point(self, spec: str) -> np.ndarray:
-        name, _, end = spec.partition(":")
+        end = spec.endswith(":end")  # joint names may hold ':' themselves (namespaces)
+        name = spec[:-4] if end else spec
         j = self.sk.index(name)
         if not end:
             return self.pos[:, j]
@@ -210,9 +211,13 @@ def _solve(geo: _Geometry, frames: dict, hinges: dict) -> dict[str, np.ndarray]:
         if not isinstance(rig.joints[c], str) or geo.aim(c) is None:
             continue
         G[c] = _frame(geo.aim(c), (1 - w) * x_pelvis + w * x_chest, _Y, _X)
-    for c, spec in rig.joints.items():  # a joint the rig lacks takes half of the bend
-        if isinstance(spec, dict) and "between" in spec:
-            G[c] = _halfway(G[spec["between"][0]], G[spec["between"][1]])
+    between = {
+        c: s["between"] for c, s in rig.joints.items() if isinstance(s, dict) and "between" in s
+    }
+    if "spine1" not in between and not geo.usable(P["spine2"] - P["spine1"]):
+        between["spine1"] = ("spine", "spine2")  # sits on the chest (a canonical BVH of such a rig)
+    for c, (a, b) in between.items():  # a joint the rig lacks takes half of the bend
+        G[c] = _halfway(G[a], G[b])
     for c in ("spine", "spine1"):
         G.setdefault(c, G["pelvis"] if c == "spine" else G["spine"])
     G["neck"] = swung("neck", "spine2")

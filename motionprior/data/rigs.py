@@ -235,8 +235,12 @@ def auto_rig(skeleton: Skeleton, positions: np.ndarray | None = None) -> Rig:
     """
     names = skeleton.joint_names
     if set(canonical.JOINTS) <= set(names):  # already the canonical body
+        ends = {
+            c: f"{c}:end" if skeleton.index(c) in skeleton.end_sites else {"extend": 0.4}
+            for c in canonical.END_JOINTS
+        }
         same = {c: c for c in canonical.JOINTS}
-        return Rig("canonical", "auto", "y", tuple(canonical.JOINTS), same)
+        return Rig("canonical", "auto", "y", tuple(canonical.JOINTS), same, ends)
     t = _Tree(skeleton)
     # pelvis: first joint from the root where the tree splits
     j = 0
