@@ -202,7 +202,8 @@ def test_input_motion_writes_canonical_native_and_metrics(data_dir, runs, tmp_pa
     rig = load_rig("cmu-bvh-31")
     back = to_canonical(native, tpose=build_tpose(rig, native))
     gap = np.linalg.norm(joint_positions(back) - joint_positions(canon), axis=-1)
-    assert gap.max() < 1e-3, gap.max()
+    # to millimetres: the native rig's unmapped upper neck keeps the clip's mean rotation
+    assert gap.max() < 5e-3, gap.max()
 
 
 def test_recording_without_reference_uses_a_scaled_template(data_dir, runs, tmp_path, capsys):
