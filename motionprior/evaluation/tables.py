@@ -173,6 +173,8 @@ def tables(
         "mpjpe_cm": "MPJPE, cm",
         "mpjre_deg": "MPJRE, degrees",
         "jerk": "jitter: mean jerk at 60 Hz, m/s^3",
+        "bone_dir_deg": "world-frame bone-direction error, degrees",
+        "seg_deg": "observed segments' world orientation error, degrees",
     }.get(metric, metric)
     full_v, sparse_v = seed_values(jobs, "full18", metric), seed_values(jobs, "sparse6", metric)
     full, sparse = aggregate(full_v), aggregate(sparse_v)
