@@ -220,12 +220,15 @@ def test_a_lost_track_is_detected_and_recovered(walks):
     assert s_clean["recovered_frames"] == 0  # a healthy track is left alone
     kicked, s = run(True, True)
     assert s["lost_frames"] >= 1 and s["recovered_frames"] >= 1, s
-    assert 30 <= s["recovered_at"][0] <= 35
+    # recovered within one recovery period of the kick (the exact frame depends on the
+    # health signal's history)
+    k = s["recovered_at"][0]
+    assert 30 <= k < 30 + cfg.recover_every, s["recovered_at"]
     unrecovered, s_off = run(False, True)
     assert s_off["recovered_frames"] == 0
     print(
-        f"error after the kick: clean {clean[36:].mean():.1f}, recovered "
-        f"{kicked[36:].mean():.1f}, without recovery {unrecovered[36:].mean():.1f} deg"
+        f"error after the recovery: clean {clean[k + 1 :].mean():.1f}, recovered "
+        f"{kicked[k + 1 :].mean():.1f}, without recovery {unrecovered[k + 1 :].mean():.1f} deg"
     )
     # (measured: the recovery does not bring this track back to the clean run's error)
-    assert kicked[36:].mean() < unrecovered[36:].mean()
+    assert kicked[k + 1 :].mean() < unrecovered[k + 1 :].mean()

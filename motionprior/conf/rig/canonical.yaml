@@ -1,11 +1,9 @@
 # The canonical body itself (motionprior/data/canonical.py): what reconstruction.bvh and the
 # evaluation's BVHs are written on (save_bvh: centimetres), so that they read back as inputs.
-# Its bind pose is the canonical T-pose: every joint maps to itself, no twist to correct.
+# Every joint maps to itself (the automatic map finds the same from the names).
 name: canonical
 units: cm             # save_bvh's default
 up: y
-rest: bind
-tolerance_deg: 180.0  # nothing is swung: the bind pose (all rotations zero) is the T-pose by definition
 detect: [pelvis, l_hip, r_hip, spine, spine1, spine2, l_collar, r_collar, l_toe, r_toe]
 joints:
   pelvis: pelvis
