@@ -23,7 +23,6 @@ from pathlib import Path
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from tqdm.auto import tqdm
 
 from motionprior.config import check_reconstruct_config, checked
 from motionprior.data import canonical
@@ -34,7 +33,6 @@ from motionprior.data.io import save_bvh
 from motionprior.data.io.recording import Recording
 from motionprior.data.motion import Motion
 from motionprior.data.retarget import from_canonical
-from motionprior.data.skeleton import Skeleton
 from motionprior.errors import ConfigError, InputError, existing_file
 from motionprior.evaluation.metrics import sequence_errors, summarize
 from motionprior.evaluation.prior_cache import fit_or_load, window_options
@@ -58,7 +56,7 @@ from motionprior.recon.physical_markers import (
     physical_markerset_from_dict,
 )
 from motionprior.recon.reconstructor import ReconConfig, Reconstructor
-from motionprior.recon.stream import StreamingReconstructor, latency_summary
+from motionprior.recon.stream import latency_summary, reconstruct_frames
 from motionprior.viz import render
 
 
@@ -120,36 +118,6 @@ def training_clips(cfg: DictConfig, catalog: Catalog, held_out: set[str]) -> lis
 
 
 # -- the solve -----------------------------------------------------------------------------
-
-
-def reconstruct_frames(
-    reconstructor: Reconstructor,
-    skeleton: Skeleton,
-    positions: np.ndarray,
-    rotations: np.ndarray | None,
-    progress: bool = True,
-    stats: dict | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Stream (T, M, 3) positions [and (T, M, 3, 3) rotations] through the solver, frame by
-    frame: local rotations (T, J, 3, 3), root (T, 3), iterations (T,), latency (T,) seconds;
-    `stats` (a dict) gets the stream's summary (lost and recovered frames)."""
-
-    stream = StreamingReconstructor(reconstructor, skeleton)
-    T = positions.shape[0]
-    J = skeleton.num_joints
-    local, root = np.empty((T, J, 3, 3)), np.empty((T, 3))
-    iters, latency = np.zeros(T, dtype=np.int64), np.zeros(T)
-    for t in tqdm(range(T), desc="reconstructing", unit="frame", disable=not progress):
-        f = stream.step(positions[t], None if rotations is None else rotations[t])
-        local[t], root[t], iters[t], latency[t] = (
-            f.local_rotations,
-            f.root_position,
-            f.n_iter,
-            f.latency_s,
-        )
-    if stats is not None:
-        stats.update(stream.summary())
-    return local, root, iters, latency
 
 
 def calibrate_physical(

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from tqdm.auto import tqdm
 
 from motionprior.data.skeleton import Skeleton
 from motionprior.recon.reconstructor import FrameSolver, Reconstructor
@@ -179,3 +180,33 @@ def latency_summary(latencies_s: np.ndarray, fps: float) -> dict:
         "over_budget_frames": int((lat > budget).sum()),
         "keeps_up": bool(np.percentile(lat, 95) <= budget),
     }
+
+
+def reconstruct_frames(
+    reconstructor: Reconstructor,
+    skeleton: Skeleton,
+    positions: np.ndarray,
+    rotations: np.ndarray | None,
+    progress: bool = True,
+    stats: dict | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Stream (T, M, 3) positions [and (T, M, 3, 3) rotations] through the solver, frame by
+    frame: local rotations (T, J, 3, 3), root (T, 3), iterations (T,), latency (T,) seconds;
+    `stats` (a dict) gets the stream's summary (lost and recovered frames)."""
+
+    stream = StreamingReconstructor(reconstructor, skeleton)
+    T = positions.shape[0]
+    J = skeleton.num_joints
+    local, root = np.empty((T, J, 3, 3)), np.empty((T, 3))
+    iters, latency = np.zeros(T, dtype=np.int64), np.zeros(T)
+    for t in tqdm(range(T), desc="reconstructing", unit="frame", disable=not progress):
+        f = stream.step(positions[t], None if rotations is None else rotations[t])
+        local[t], root[t], iters[t], latency[t] = (
+            f.local_rotations,
+            f.root_position,
+            f.n_iter,
+            f.latency_s,
+        )
+    if stats is not None:
+        stats.update(stream.summary())
+    return local, root, iters, latency
