@@ -60,20 +60,18 @@ def test_editing_a_rig_re_retargets_the_motion_and_refits_the_prior(conf, tmp_pa
     before = load(clips[:1])[0]
     n_motions = len(list((cache / "motions").glob("*.npz")))
 
-    # the rig's limb twist edited: the same clip retargets to other joint rotations
+    # the rig's left-hand end point edited (the finger joint, not its end site): the same
+    # clip retargets to another wrist rotation
     path = conf / "rig" / "cmu-bvh-31.yaml"
     rig = yaml.safe_load(path.read_text())
-    rig["twist"]["l_shoulder"] += 20.0
+    rig["ends"]["l_wrist"] = "LeftHandIndex1"
     path.write_text(yaml.safe_dump(rig))
     rigs.load_rig.cache_clear()
 
     after = load(clips[:1])[0]
     assert len(list((cache / "motions").glob("*.npz"))) == n_motions + 1  # not the stale file
-    l_shoulder = before.skeleton.joint_names.index("l_shoulder")
-    assert (
-        abs(after.local_rotations[:, l_shoulder] - before.local_rotations[:, l_shoulder]).max()
-        > 0.1
-    )
+    l_wrist = before.skeleton.joint_names.index("l_wrist")
+    assert abs(after.local_rotations[:, l_wrist] - before.local_rotations[:, l_wrist]).max() > 0.02
     _, _, edited = fit()
     assert not edited["cached"] and edited["key"] != first["key"]
 

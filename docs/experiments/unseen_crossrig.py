@@ -3,9 +3,8 @@ rotations. For every take of the catalog stored in more than one file (01_01 and
 ASF/AMC original and a cgspeed / fairmotion BVH), prints the mean angle (degrees) between the
 two files' canonical local rotations per joint, after aligning the files in time (the lag
 that minimises the difference) and, separately, what is left once each joint's constant
-offset (the mean rotation difference: a rest-pose convention) is removed; and the difference
-when both rigs are retargeted with `tolerance_deg` 0 (every bone swung exactly onto its T-pose
-direction, not left as it rests when within 15 degrees of it).
+offset (the mean rotation difference: a rest-pose convention) is removed. (The column for
+`tolerance_deg` 0 went with that option: the retargeting is geometric now, issue 21.)
 
     python docs/experiments/unseen_crossrig.py
 """
@@ -14,7 +13,6 @@ from __future__ import annotations
 
 import os
 from collections import defaultdict
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +20,8 @@ from scipy.spatial.transform import Rotation
 
 from motionprior.data import canonical
 from motionprior.data.cache import load_canonical
-from motionprior.data.catalog import Catalog, load_clip
+from motionprior.data.catalog import Catalog
 from motionprior.data.paths import default_data_root
-from motionprior.data.retarget import build_tpose, to_canonical
-from motionprior.data.rigs import load_rig
 from motionprior.ops.so3 import rotation_angle
 
 CACHE = Path(os.environ.get("MOTIONPRIOR_CACHE", "runs/cache")) / "motions"
@@ -72,21 +68,13 @@ def main() -> None:
                 [Rotation.from_matrix(rel[:, j]).mean().as_matrix() for j in range(rel.shape[1])]
             )
             left = angle(x @ offs[None], y).mean(axis=0)
-            tol0 = []
-            for c in (clips[0], clip):
-                native = load_clip(c, cat.root, fps=120, retarget=False)
-                rig = replace(load_rig(c.skeleton), tolerance_deg=0.0)
-                tol0.append(to_canonical(native, tpose=build_tpose(rig, native.skeleton)))
-            u, v = tol0[0].local_rotations, tol0[1].local_rotations
-            u, v = (u[-k:], v) if k < 0 else (u, v[k:])
-            t0 = angle(u[:n], v[:n]).mean(axis=0)
             print(f"take {take}: {clips[0].skeleton} vs {clip.skeleton}, lag {k}, {n} frames")
-            print("| joint | mean diff deg | after a constant offset | offset deg | tolerance 0 |")
-            print("|---|---:|---:|---:|---:|")
+            print("| joint | mean diff deg | after a constant offset | offset deg |")
+            print("|---|---:|---:|---:|")
             for j, name in enumerate(canonical.JOINTS):
                 off = float(np.degrees(rotation_angle(offs[j])))
-                print(f"| {name} | {raw[j]:.1f} | {left[j]:.1f} | {off:.1f} | {t0[j]:.1f} |")
-            means = f"{raw[1:].mean():.1f} | {left[1:].mean():.1f} | | {t0[1:].mean():.1f}"
+                print(f"| {name} | {raw[j]:.1f} | {left[j]:.1f} | {off:.1f} |")
+            means = f"{raw[1:].mean():.1f} | {left[1:].mean():.1f} |"
             print(f"| mean (21 joints) | {means} |")
 
 

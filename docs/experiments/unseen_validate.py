@@ -19,15 +19,13 @@ import argparse
 import json
 import os
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 import yaml
 
-from motionprior.data import canonical, rigs
-from motionprior.data import catalog as catalog_module
+from motionprior.data import canonical
 from motionprior.data.cache import load_canonical
 from motionprior.data.catalog import Catalog
 from motionprior.data.paths import config_dir, default_data_root
@@ -40,7 +38,6 @@ from motionprior.recon.reconstructor import ReconConfig, Reconstructor, sequence
 
 CATEGORIES = ("walking", "golf", "other")
 CACHE = Path(os.environ.get("MOTIONPRIOR_CACHE", "runs/cache"))  # paths.cache
-TOL0_CACHE = Path("runs/cache-tolerance0")  # motions retargeted with every rig's tolerance 0
 
 # name -> overrides of (prior, data, recon); "paper" is K=50 d=5 fa, stride 4, window 1
 SETTINGS: dict[str, dict] = {
@@ -163,12 +160,6 @@ if __name__ == "__main__":
     ap.add_argument("--per-category", type=int, default=6)
     ap.add_argument("--seconds", type=float, default=2.5)
     ap.add_argument("--list", action="store_true")
-    ap.add_argument(
-        "--tolerance0",
-        action="store_true",
-        help="retarget with tolerance_deg 0 on every rig (each bone swung exactly onto the "
-        "T-pose; its own motion and prior caches)",
-    )
     ap.add_argument("--summary", nargs="+", metavar="JSON")
     a = ap.parse_args()
     if a.list:
@@ -177,14 +168,6 @@ if __name__ == "__main__":
         summary(a.summary)
     else:
         torch.set_num_threads(1)
-        if a.tolerance0:
-            original = rigs.load_rig
-
-            def load_rig_tolerance0(name: str) -> rigs.Rig:
-                return replace(original(name), tolerance_deg=0.0)
-
-            rigs.load_rig = catalog_module.load_rig = load_rig_tolerance0
-            CACHE = TOL0_CACHE
         cat = Catalog.read(default_data_root())
         val = validation_clips(cat, a.per_category)
         print(json.dumps({"validation": [c.key for c in val]}), flush=True)
