@@ -37,14 +37,13 @@ from scipy.spatial.transform import Rotation
 from motionprior.data import canonical
 from motionprior.data.skeleton import Skeleton
 from motionprior.features import PoseFeaturizer
-from motionprior.priors.conditionals import frame_prior
 from motionprior.recon.body_prior import TRACKER_GROUPS, BodyPrior, group_lengths
 from motionprior.recon.calibration import _body_jacobian, body_basis, skeleton_with_bones
 from motionprior.recon.config import ReconConfig
 from motionprior.recon.energy import FrameEnergy
 from motionprior.recon.markers import Marker, Markerset
 from motionprior.recon.reconstructor import Reconstructor, _wrap_rotvecs
-from motionprior.recon.solvers.gauss_newton import _curvature, _evaluate, _Problems, solve_frame
+from motionprior.recon.solvers.gauss_newton import solve_frame
 
 
 @dataclass
@@ -138,7 +137,6 @@ def calibrate_trackers(
     sigma_scale: float = 0.15,
     tpose_weight: float = 10.0,
     hold_tpose: bool = False,
-    joint_iter: int = 0,
     max_iter: int = 10,
 ) -> TrackerCalibration:
     """Calibrate body, offsets and mounts on (N, M, 3) positions and (N, M, 3, 3) rotations
@@ -149,9 +147,10 @@ def calibrate_trackers(
     weighted `tpose_weight` -- exact only for an exact T-pose: with the evaluation's 4 deg per
     joint the limb bones came out worse, so off by default). body_prior: proportions prior
     (else an independent sd `sigma_scale` per group scale). sigma_offset: sd (metres) of the
-    offsets around the set's. joint_iter: then Levenberg-Marquardt on poses and body together
-    (`_joint_lm`); off by default: on three walking clips of the evaluation (4 cm / 20 deg
-    strapped) it left the limb bones further off (elbows 30-50% against 10-20%).
+    offsets around the set's. (A joint Levenberg-Marquardt on poses and body together after
+    the alternation, as recon/calibration.py has, was tried: on three walking clips of the
+    evaluation, 4 cm / 20 deg strapped, it left the limb bones further off, elbows 30-50%
+    against 10-20%, so it is not here.)
     """
     N, M = positions.shape[:2]
     if rotations is None or rotations.shape != (N, M, 3, 3):
@@ -248,19 +247,6 @@ def calibrate_trackers(
                 rel = np.swapaxes(glob[ok, joints[m]].numpy(), -1, -2) @ rotations[ok, m]
                 mounts[m] = chordal_mean(rel)
         rms.append(residuals(q, body))
-    if joint_iter > 0:  # then poses and body together, the pose prior's pull included
-        size = float((group_lengths(body, groups)).sum())
-        z_mean, z_prec = _scale_prior(body_prior, skeleton, size, L0, sigma_scale)
-        mean = torch.cat([torch.as_tensor(z_mean), torch.as_tensor(off0).reshape(-1)])
-        prec = torch.block_diag(
-            torch.as_tensor(z_prec), torch.eye(3 * M, dtype=torch.float64) / sigma_offset**2
-        )
-        q, x = _joint_lm(
-            rec, q, x, apply, skeleton, joints, basis, c_pos, corrected_rot(), weight, prior1,
-            mean, prec, joint_iter,
-        )  # fmt: skip
-        body = apply(x)
-        rms.append(residuals(q, body))
     scales = {g: float(v) for g, v in zip(groups, x[:nb].numpy(), strict=True)}
     return TrackerCalibration(
         body,
@@ -331,78 +317,3 @@ def _tracker_body_step(
     sol = torch.linalg.lstsq(a, b[:, None]).solution[:, 0]
     n = nz + 3 * M
     return sol[:n], (sol[n:] if free_root0 else root[0])
-
-
-@torch.no_grad()
-def _joint_lm(
-    rec: Reconstructor,
-    q: torch.Tensor,
-    x: torch.Tensor,
-    apply,
-    base: Skeleton,
-    joints: np.ndarray,
-    basis: torch.Tensor,
-    c_pos: torch.Tensor,
-    c_rot: torch.Tensor,
-    weight: torch.Tensor,
-    prior: torch.nn.Module | None,
-    mean: torch.Tensor,
-    prec: torch.Tensor,
-    iterations: int,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Levenberg-Marquardt on poses q (N, n_q) and body x together (as
-    `calibration._joint_gn`, with the trackers' orientation rows, which the body does not
-    move, and a Gaussian N(mean, prec^-1) on x); frames eliminated by a Schur complement."""
-    cfg = rec.config
-    N, n_q = q.shape
-    M = c_pos.shape[1]
-    fp = None if prior is None else frame_prior(prior, q.new_zeros(N, 0), n_q - 3)
-
-    def state(q: torch.Tensor, x: torch.Tensor):
-        energy = FrameEnergy(rec, [apply(x)] * N)
-        p = _Problems(c_pos, c_rot, weight, energy.offsets, fp)
-        pt = _evaluate(energy.model, p, q, cfg)
-        d = x - mean
-        return energy, p, pt, float(pt.e.sum() + 0.5 * d @ prec @ d)
-
-    energy, p, pt, e = state(q, x)
-    lam, gain = 1e-3, np.inf
-    for _ in range(iterations):
-        g_q, h_qq, _ = _curvature(energy.model, p, pt, cfg, "mixture")
-        m = pt.markers
-        j_q = energy.model.jacobian(m, cfg.sigma_p, cfg.sigma_r)  # (N, 6M, n_q)
-        _, glob = rec.fk(q[:, :3], energy.model.local_rotations(m.rots), energy.offsets)
-        j_b = _body_jacobian(glob, base, joints, basis) * (m.sw / cfg.sigma_p)[..., None]
-        j_b = j_b.flatten(1, 2)
-        j_b = torch.cat([j_b, j_b.new_zeros(N, j_q.shape[1] - 3 * M, j_b.shape[-1])], 1)
-        h_qb = j_q.transpose(1, 2) @ j_b  # (N, n_q, n_b)
-        h_bb = torch.einsum("nri,nrj->ij", j_b, j_b) + prec
-        g_b = torch.einsum("nri,nr->i", j_b, m.res) + prec @ (x - mean)
-        accepted = False
-        while lam < 1e8:
-            a_q = h_qq.clone()
-            dq = torch.diagonal(a_q, dim1=1, dim2=2)
-            dq += lam * dq.clamp_min(1e-9)
-            chol, info = torch.linalg.cholesky_ex(a_q)
-            a_b = h_bb.clone()
-            db = torch.diagonal(a_b)
-            db += lam * db.clamp_min(1e-9)
-            if bool((info == 0).all()):
-                xq = torch.cholesky_solve(h_qb, chol)
-                yq = torch.cholesky_solve(g_q[..., None], chol)[..., 0]
-                schur = a_b - torch.einsum("nqi,nqj->ij", h_qb, xq)
-                d_body = -torch.linalg.solve(schur, g_b - torch.einsum("nqi,nq->i", h_qb, yq))
-                d_pose = -(yq + (xq @ d_body[:, None])[..., 0])
-                new = state(q + d_pose, x + d_body)
-                if np.isfinite(new[3]) and new[3] < e:
-                    q, x = q + d_pose, x + d_body
-                    gain = e - new[3]
-                    energy, p, pt, e = new
-                    lam = max(lam / 3, 1e-9)
-                    accepted = True
-                    break
-            lam *= 4
-        if not accepted or gain < 1e-7 * abs(e):
-            break
-    state(q, x)  # leave the marker layer at the accepted body
-    return _wrap_rotvecs(q), x
