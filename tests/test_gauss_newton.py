@@ -12,6 +12,7 @@ import roma
 import torch
 import yaml
 
+from motionprior.data import canonical
 from motionprior.data.paths import config_dir
 from motionprior.evaluation.metrics import sequence_errors
 from motionprior.ops.so3 import right_jacobian, root_tilt, tilt_jacobian
@@ -315,9 +316,22 @@ def test_missing_markers_and_plain_ik(walks):
 
 
 def test_ik_with_exact_markers_is_nearly_exact(walks):
+    """Plain IK on exact full18 markers puts every joint where it is and turns every joint
+    whose rotation the markers pin down as the reference does. Not pinned: the twist of the
+    spine and of each collar about its own bone (no marker on them; on the geometric canonical
+    body a collar twisted one way and its shoulder the other reach the same marker poses, so
+    both show the same large local error), left out of the rotation check."""
     cfg = recon_config("gn", sigma_p=0.002, sigma_r=0.005)
-    err, out, _ = reconstruct(walks, cfg, "full18", prior_on=False)
-    assert err < 4.0  # spine and collar twists are not observable from 18 markers
+    _, out, _ = reconstruct(walks, cfg, "full18", prior_on=False)
+    e = sequence_errors(walks[2], out.local_rotations[0].numpy(), out.root_positions[0].numpy())
+    per_joint = e.rot_deg.mean(0)
+    print(
+        "\n" + ", ".join(f"{n} {v:.1f}" for n, v in zip(canonical.JOINTS, per_joint, strict=True))
+    )
+    unpinned = {"spine", "spine1", "spine2", "l_collar", "r_collar", "l_shoulder", "r_shoulder"}
+    pinned = [i for i, n in enumerate(canonical.JOINTS) if i > 0 and n not in unpinned]
+    assert per_joint[pinned].mean() < 1.0
+    assert e.pos_cm.mean() < 1.0  # every joint where it is
 
 
 def test_never_worse_than_the_start_and_within_budget(walks):
