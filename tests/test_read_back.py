@@ -57,7 +57,9 @@ def test_native_and_canonical_outputs_read_back_as_inputs(data_dir, runs, tmp_pa
     # the same motion in metres whichever file is read: the body is its own size
     assert 1.2 < body_height(native.canonical.skeleton) < 2.0
     diff = np.abs(joint_positions(native.canonical) - joint_positions(rec.canonical)).max()
-    assert diff < 1e-4, diff
+    # (under a millimetre: the native file goes through the geometric retargeting's per-clip
+    # mean frame offsets and back; a units mix-up would be centimetres to metres)
+    assert diff < 1e-3, diff
     # the input's own bones, at its own scale: the native skeleton read back is the input's
     src = load_motion_file(native_in, "input")
     assert np.allclose(native.native.skeleton.offsets, src.native.skeleton.offsets, atol=1e-6)

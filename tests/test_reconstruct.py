@@ -7,6 +7,7 @@ import pytest
 import roma
 import torch
 
+from motionprior.data import canonical
 from motionprior.evaluation.metrics import sequence_errors
 from motionprior.priors import build_prior
 from motionprior.recon.markers import load_markerset, synthesize_markers
@@ -92,8 +93,11 @@ def reconstruct(walks, markerset, prior_on=True, **cfg):
 def test_full18_with_exact_markers_is_nearly_exact(walks):
     e, _, feat = reconstruct(walks, "full18", prior_on=False, sigma_p=0.002, sigma_r=0.005)
     assert e.pos_cm.mean() < 0.5
-    # spine and collar twists are not observable even from 18 markers: a few degrees remain
-    assert e.rot_deg[:, feat.moving].mean() < 4.0
+    # spine and collar twists about their own bones are not observable even from 18 markers
+    # (on the geometric body a collar's twist trades against its shoulder's): the rest is exact
+    unpinned = {"spine", "spine1", "spine2", "l_collar", "r_collar", "l_shoulder", "r_shoulder"}
+    pinned = [j for j in feat.moving if canonical.JOINTS[j] not in unpinned]
+    assert e.rot_deg[:, pinned].mean() < 1.0
 
 
 def test_prior_beats_ik_with_sparse6(walks):

@@ -169,7 +169,8 @@ def test_canonical_bvh_is_an_input(tmp_path, data_dir, capsys):
     per_joint = dict(zip(canonical.JOINTS, err.round(2), strict=True))
     assert err.mean() < 1.0 and err.max() < 3.0, per_joint
     assert data_main(["rig", str(out)]) == 0
-    assert "detected automatically" in capsys.readouterr().out
+    printed = capsys.readouterr().out  # the automatic map, or conf/rig/canonical.yaml's pin
+    assert "detected automatically" in printed or "name: canonical" in printed, printed
 
 
 def test_rig_command_prints_a_yaml_that_pins(tmp_path, data_dir, capsys):

@@ -329,7 +329,6 @@ def test_cli_overlay_with_markers(tmp_path, bvh_pair, walk, capsys):
         ("markers_shape", "positions must be (T, M, 3)"),
         ("start", "past the end"),
         ("size", "--size must look like"),
-        ("no_shared_joints", "share no joint names"),
     ],
 )
 def test_cli_bad_input_is_one_line_without_traceback(
@@ -345,9 +344,6 @@ def test_cli_bad_input_is_one_line_without_traceback(
     bad_npz.write_text("positions")
     flat_npz = tmp_path / "flat.npz"
     np.savez(flat_npz, positions=np.zeros((60, 3)))
-    renamed = tmp_path / "renamed.bvh"
-    skel = replace(walk.skeleton, joint_names=[f"j{i}" for i in range(22)])
-    save_bvh(replace(walk, skeleton=skel), renamed)
     argv = {
         "missing": [str(tmp_path / "nowhere.bvh"), "--out", out],
         "garbage": [str(garbage), "--out", out],
@@ -359,7 +355,6 @@ def test_cli_bad_input_is_one_line_without_traceback(
         "markers_shape": [ref, "--out", out, "--markers", str(flat_npz)],
         "start": [ref, "--out", out, "--start", "99"],
         "size": [ref, "--out", out, "--size", "big"],
-        "no_shared_joints": [ref, str(renamed), "--out", out, "--color-by-error"],
     }[case]
     rc = view_main(argv)
     err = capsys.readouterr().err

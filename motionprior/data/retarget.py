@@ -244,7 +244,24 @@ def _solve(geo: _Geometry, frames: dict, hinges: dict) -> dict[str, np.ndarray]:
     return G
 
 
+def _already_canonical(motion: Motion, rig: Rig) -> tuple[TPose, Motion]:
+    """A motion on the canonical body itself (its joint names and tree, Y up: what save_bvh
+    writes for reconstruction.bvh): read as it is, so the file reads back as what it is."""
+    eye = np.broadcast_to(np.eye(3), (len(canonical.JOINTS), 3, 3)).copy()
+    rest = np.stack([_mean_rotation(r) for r in np.swapaxes(motion.local_rotations, 0, 1)])
+    index = {c: i for i, c in enumerate(canonical.JOINTS)}
+    tpose = TPose(rig, index, np.eye(3), motion.skeleton, {}, {}, eye, rest)
+    return tpose, motion
+
+
 def _retarget(motion: Motion, rig: Rig, tpose: TPose | None) -> tuple[TPose, Motion]:
+    skel = motion.skeleton
+    if (
+        list(skel.joint_names) == canonical.JOINTS
+        and list(skel.parents) == canonical.PARENTS
+        and rig.up == "y"
+    ):
+        return _already_canonical(motion, rig)
     geo = _Geometry(rig, motion)
     frames = {} if tpose is None else tpose.frames
     hinges = {} if tpose is None else tpose.hinges
